@@ -1,0 +1,1 @@
+"""The production singulation controller. Imports nothing from the rig (enforced)."""

@@ -1,0 +1,1 @@
+"""The HIL rig: runs the unchanged controller against the emulated plant and reports."""
