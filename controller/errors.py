@@ -1,0 +1,27 @@
+"""The controller's own exception types (never bare ``Exception``)."""
+
+from __future__ import annotations
+
+
+class ControllerError(Exception):
+    """Base class for every error the controller raises on purpose."""
+
+
+class ConfigError(ControllerError):
+    """A configuration file is unreadable or invalid; the message names file, line and field."""
+
+
+class ScalingError(ControllerError):
+    """A raw value or signal cannot be converted (bad format or range description)."""
+
+
+class GatewayError(ControllerError):
+    """The BL20 gateway could not be reached or answered with an error."""
+
+
+class GatewayUnavailableError(GatewayError):
+    """The gateway link is down and the reconnect back-off has not expired yet."""
+
+
+class DriveError(ControllerError):
+    """A CiA 402 drive refused a command, faulted or could not be reached."""

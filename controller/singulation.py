@@ -1,0 +1,236 @@
+"""Singulation: spacing, the law (14), the envelope (15), the sampling bound (13), the trigger.
+
+Pure functions and small stateful estimators; no I/O, no clock reads (``now_s`` is
+always an argument).
+
+- (13) ``v_max * t_s <= 0.5 r_s``: the longest poll period that resolves a feature.
+- (14) ``v_d(t) = d_x (E_D - E_T) / (t_c - t)``, 0 <= t < t_c: the C1 speed that brings
+  the object's front to E_D at the end of the cycle; clamped to [v_min, v_max].
+- (15) the conservative spacing envelope d_min <= d_s <= d_max with (15a)-(15c).
+- The trigger: predict the instant the front edge reaches E_D from the belt position
+  and speed (drive actual values) and the front's offset on the belt (LAH), and
+  schedule the singulator's set-point for that instant between polls, instead of
+  acting at the first poll after it (the baseline, whose error reaches v * t_s).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from controller.errors import ControllerError
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+
+
+def max_sample_period_s(*, feature_size_m: float, max_speed_m_s: float) -> float:
+    """(13): the longest t_s with ``v_max * t_s <= 0.5 r_s`` (s).
+
+    Raises:
+        ControllerError: a non-positive size or speed.
+    """
+    if feature_size_m <= 0.0 or max_speed_m_s <= 0.0:
+        raise ControllerError("feature size and speed must be > 0")
+    return 0.5 * feature_size_m / max_speed_m_s
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpacingEnvelope:
+    """(15): the spacing bounds for one cycle time.
+
+    Attributes:
+        slip_time_s: t_s of (15c), the time the belt needs before it may accelerate at
+            the friction limit (s).  Not the poll period.
+        d_min_m: lower spacing bound (m).
+        d_max_m: upper spacing bound (m).
+    """
+
+    slip_time_s: float
+    d_min_m: float
+    d_max_m: float
+
+    def admits(self, spacing_m: float) -> bool:
+        """True when ``d_min <= spacing <= d_max``."""
+        return self.d_min_m <= spacing_m <= self.d_max_m
+
+
+def spacing_envelope(
+    *,
+    cycle_s: float,
+    tau_s: float,
+    mu: float,
+    v_min_m_s: float,
+    v_max_m_s: float,
+    gravity_m_s2: float = STANDARD_GRAVITY_M_S2,
+) -> SpacingEnvelope:
+    """(15a)-(15c) for a first-order conveyor (tau) and Coulomb friction (mu).
+
+    Raises:
+        ControllerError: non-positive cycle, tau or mu, or ``v_max <= v_min``.
+    """
+    if cycle_s <= 0.0 or tau_s <= 0.0 or mu <= 0.0:
+        raise ControllerError("cycle time, tau and mu must be > 0")
+    dv = v_max_m_s - v_min_m_s
+    if dv <= 0.0:
+        raise ControllerError(f"v_max ({v_max_m_s}) must exceed v_min ({v_min_m_s})")
+    friction_term = mu * gravity_m_s2 * tau_s
+    slip_time_s = 0.0 if friction_term >= dv else -tau_s * math.log(friction_term / dv)
+    bracket = (
+        (cycle_s - slip_time_s) / tau_s
+        + math.exp(-cycle_s / tau_s)
+        - math.exp(-slip_time_s / tau_s)
+    )
+    d_max = cycle_s * v_min_m_s + dv * tau_s * bracket
+    d_min = cycle_s * v_max_m_s - dv * tau_s * bracket
+    return SpacingEnvelope(slip_time_s=slip_time_s, d_min_m=d_min, d_max_m=d_max)
+
+
+def spacings_m(front_positions_m: Sequence[float]) -> list[float]:
+    """Front-to-front spacings d_s between consecutive objects (m, each >= 0).
+
+    The positions may come in any order; they are sorted downstream-first.
+    """
+    ordered = sorted(front_positions_m, reverse=True)
+    return [a - b for a, b in itertools.pairwise(ordered)]
+
+
+def desired_speed_m_s(
+    *,
+    distance_to_go_m: float,
+    elapsed_s: float,
+    cycle_s: float,
+    v_min_m_s: float,
+    v_max_m_s: float,
+) -> float:
+    """(14) ``v_d = (E_D - E) / (t_c - t)`` clamped to [v_min, v_max] (m/s).
+
+    At or past the end of the cycle with distance still to go the law asks for
+    infinite speed: the result is v_max.  With nothing left to go it is v_min.
+
+    Raises:
+        ControllerError: ``cycle_s`` <= 0 or ``v_max < v_min``.
+    """
+    if cycle_s <= 0.0:
+        raise ControllerError(f"cycle time must be > 0 s, got {cycle_s}")
+    if v_max_m_s < v_min_m_s:
+        raise ControllerError("v_max must be >= v_min")
+    if distance_to_go_m <= 0.0:
+        return v_min_m_s
+    time_left_s = cycle_s - elapsed_s
+    if time_left_s <= 0.0:
+        return v_max_m_s
+    return min(v_max_m_s, max(v_min_m_s, distance_to_go_m / time_left_s))
+
+
+@dataclass(kw_only=True)
+class FrontEdgeEstimator:
+    """The front edge of one object as ``belt position + offset``.
+
+    The LAH's leading edge is quantized to the beam pitch: a front anywhere in
+    [beam, beam + pitch) reads that beam, so each sample is centred by half a pitch and
+    the offset to the belt position (drive encoder, fine) is averaged over the last
+    ``window`` samples.  Because the object moves several pitches per poll, the
+    quantization error dithers and the mean converges.
+
+    Attributes:
+        pitch_m: LAH beam pitch (m).
+        window: samples averaged.
+        jump_m: a step of the raw offset larger than this restarts the average (the
+            leading signal now belongs to another object).
+    """
+
+    pitch_m: float
+    window: int = 8
+    jump_m: float = 0.03
+    _offsets: deque[float] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.window < 1:
+            raise ControllerError("window must be >= 1")
+        self._offsets = deque(maxlen=self.window)
+
+    def reset(self) -> None:
+        """Forget the samples (object gone)."""
+        self._offsets.clear()
+
+    @property
+    def samples(self) -> int:
+        """Number of samples in the average."""
+        return len(self._offsets)
+
+    def update(self, *, leading_m: float | None, belt_position_m: float) -> None:
+        """Add one poll's leading-edge reading (m) at the belt position (m)."""
+        if leading_m is None:
+            return
+        offset = leading_m + 0.5 * self.pitch_m - belt_position_m
+        if self._offsets and abs(offset - self._offsets[-1]) > self.jump_m:
+            self._offsets.clear()
+        self._offsets.append(offset)
+
+    def front_m(self, *, belt_position_m: float) -> float | None:
+        """Estimated front position (m) at a belt position, ``None`` without samples."""
+        if not self._offsets:
+            return None
+        return belt_position_m + sum(self._offsets) / len(self._offsets)
+
+
+def predict_crossing_at_s(
+    *,
+    now_s: float,
+    front_m: float,
+    target_m: float,
+    speed_m_s: float,
+    accel_m_s2: float = 0.0,
+) -> float | None:
+    """Instant (s) the front reaches ``target_m`` moving at ``speed`` (and ``accel``).
+
+    Returns ``now_s`` if the front is already there, ``None`` if it never gets there
+    (not moving towards the target).
+    """
+    gap_m = target_m - front_m
+    if gap_m <= 0.0:
+        return now_s
+    if abs(accel_m_s2) < 1e-9:
+        return None if speed_m_s <= 0.0 else now_s + gap_m / speed_m_s
+    disc = speed_m_s**2 + 2.0 * accel_m_s2 * gap_m
+    if disc < 0.0:
+        return None
+    root = (-speed_m_s + math.sqrt(disc)) / accel_m_s2
+    return None if root < 0.0 else now_s + root
+
+
+@dataclass(frozen=True, kw_only=True)
+class TriggerPlan:
+    """When to send the singulator's new set-point (s, runtime clock)."""
+
+    fire_at_s: float
+    predicted_crossing_at_s: float
+
+
+def plan_trigger(
+    *,
+    now_s: float,
+    next_poll_at_s: float,
+    crossing_at_s: float | None,
+    latency_s: float = 0.0,
+) -> TriggerPlan | None:
+    """Schedule the set-point for the crossing when it falls before the next poll.
+
+    The command is sent ``latency_s`` early to cover the bus and drive reaction.  A
+    crossing after the next poll is left to that poll (a fresher estimate).  A crossing
+    already past fires now.
+    """
+    if crossing_at_s is None:
+        return None
+    fire_at_s = crossing_at_s - latency_s
+    if fire_at_s >= next_poll_at_s:
+        return None
+    return TriggerPlan(fire_at_s=max(now_s, fire_at_s), predicted_crossing_at_s=crossing_at_s)
+
+
+def baseline_trigger_due(*, measured_front_m: float | None, target_m: float) -> bool:
+    """Act-at-next-poll baseline: fire at the first poll whose reading is at E_D."""
+    return measured_front_m is not None and measured_front_m >= target_m

@@ -1,0 +1,257 @@
+"""Object velocity and slip: the paper's (5) + (6), and our drift tracker.
+
+Pure logic: every method takes the instant ``now_s`` and the measurements; nothing here
+reads a clock or does I/O, and nothing mutates the caller's data.
+
+- :func:`backward_difference_velocity_m_s` is the paper's second-order backward
+  difference (5): ``v(k) = [3 E(k) - 4 E(k-1) + E(k-2)] * d_x / (2 T)``, here on edge
+  positions already in metres so d_x is folded in.
+- :class:`PaperSlipDetector` applies (6): slip when ``|v_c(k) - v(k)| > v_m``.
+- :class:`DriftSlipDetector` is ours.  It compares the object's position against the
+  integrated belt position (the drive's position actual, 0x6064): without slip the
+  offset ``edge - belt`` is constant, so slip is a drift of that offset.  It fuses the
+  leading and the trailing edge (each re-referenced whenever its signal jumps to another
+  object or drops out) and alarms when the fused drift exceeds a threshold.  A velocity
+  estimate comes out of the same state: belt speed plus the drift's slope.
+
+Why the drift is the better statistic: (5) differentiates a signal quantized to one
+beam pitch, so quantization alone makes up to ``2 d_x / T`` of velocity noise
+(0.25 m/s at 5 mm and 40 ms) and the threshold v_m must sit above it; the drift is
+the integral of the relative speed and its noise is bounded by about one pitch, so a
+relative speed dv is seen after roughly ``threshold / dv`` instead of never.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+from controller.errors import ControllerError
+
+
+def backward_difference_velocity_m_s(
+    *, edge_m: float, previous_edge_m: float, before_previous_edge_m: float, period_s: float
+) -> float:
+    """Paper (5) on positions in metres: ``(3 E(k) - 4 E(k-1) + E(k-2)) / (2 T)`` in m/s.
+
+    Raises:
+        ControllerError: ``period_s`` is not positive.
+    """
+    if period_s <= 0.0:
+        raise ControllerError(f"sample period must be > 0 s, got {period_s}")
+    return (3.0 * edge_m - 4.0 * previous_edge_m + before_previous_edge_m) / (2.0 * period_s)
+
+
+def is_slipping(*, belt_speed_m_s: float, object_speed_m_s: float, threshold_m_s: float) -> bool:
+    """Paper (6): slip when ``|v_c - v| > v_m`` (v_m > 0, m/s).
+
+    Raises:
+        ControllerError: ``threshold_m_s`` is not positive (the paper requires v_m != 0).
+    """
+    if threshold_m_s <= 0.0:
+        raise ControllerError(f"slip threshold v_m must be > 0 m/s, got {threshold_m_s}")
+    return abs(belt_speed_m_s - object_speed_m_s) > threshold_m_s
+
+
+@dataclass(frozen=True, kw_only=True)
+class SlipEstimate:
+    """One detector output.
+
+    Attributes:
+        at_s: the instant of the measurement (s, runtime clock).
+        object_speed_m_s: the estimated object speed, ``None`` until enough samples.
+        statistic: the value compared against the threshold (m/s or m).
+        slipping: the threshold is exceeded at this sample.
+    """
+
+    at_s: float
+    object_speed_m_s: float | None
+    statistic: float | None
+    slipping: bool
+
+
+@dataclass(kw_only=True)
+class PaperSlipDetector:
+    """(5) + (6) on one edge signal (the leading edge, else the trailing edge).
+
+    Attributes:
+        period_s: T of (5), the nominal poll period (s).
+        threshold_m_s: v_m of (6) (m/s).
+        jump_m: an edge step larger than this between two polls is another object or a
+            drop-out: the difference history restarts (m).
+    """
+
+    period_s: float
+    threshold_m_s: float
+    jump_m: float
+    _history: deque[float] = field(default_factory=lambda: deque(maxlen=3), repr=False)
+    _source: str = field(default="", repr=False)
+
+    def reset(self) -> None:
+        """Forget the edge history (new object or sensor drop-out)."""
+        self._history.clear()
+        self._source = ""
+
+    def update(
+        self,
+        *,
+        now_s: float,
+        leading_m: float | None,
+        trailing_m: float | None,
+        belt_speed_m_s: float,
+    ) -> SlipEstimate:
+        """Feed one poll; returns the velocity (5) and the slip test (6)."""
+        source, edge = ("leading", leading_m) if leading_m is not None else ("trailing", trailing_m)
+        if edge is None:
+            self.reset()
+            return SlipEstimate(at_s=now_s, object_speed_m_s=None, statistic=None, slipping=False)
+        if source != self._source or (
+            self._history and abs(edge - self._history[-1]) > self.jump_m
+        ):
+            self.reset()
+            self._source = source
+        self._history.append(edge)
+        if len(self._history) < 3:
+            return SlipEstimate(at_s=now_s, object_speed_m_s=None, statistic=None, slipping=False)
+        e2, e1, e0 = self._history
+        speed = backward_difference_velocity_m_s(
+            edge_m=e0, previous_edge_m=e1, before_previous_edge_m=e2, period_s=self.period_s
+        )
+        statistic = abs(belt_speed_m_s - speed)
+        return SlipEstimate(
+            at_s=now_s,
+            object_speed_m_s=speed,
+            statistic=statistic,
+            slipping=is_slipping(
+                belt_speed_m_s=belt_speed_m_s,
+                object_speed_m_s=speed,
+                threshold_m_s=self.threshold_m_s,
+            ),
+        )
+
+
+@dataclass(kw_only=True)
+class _EdgeDrift:
+    """Offset ``edge - belt`` of one edge signal against its reference (metres)."""
+
+    reference_samples: int
+    _offsets: list[float] = field(default_factory=list)
+    _reference_m: float | None = None
+    _last_offset_m: float | None = None
+
+    def reset(self) -> None:
+        self._offsets.clear()
+        self._reference_m = None
+        self._last_offset_m = None
+
+    def update(self, *, offset_m: float | None, jump_m: float) -> float | None:
+        if offset_m is None:
+            self.reset()
+            return None
+        if self._last_offset_m is not None and abs(offset_m - self._last_offset_m) > jump_m:
+            self.reset()
+        self._last_offset_m = offset_m
+        if self._reference_m is None:
+            self._offsets.append(offset_m)
+            if len(self._offsets) >= self.reference_samples:
+                self._reference_m = sum(self._offsets) / len(self._offsets)
+            return None
+        return offset_m - self._reference_m
+
+
+@dataclass(kw_only=True)
+class DriftSlipDetector:
+    """Our slip detector: drift of the object against the integrated belt position.
+
+    Attributes:
+        threshold_m: alarm when the fused drift magnitude exceeds this (m).
+        reference_samples: polls averaged to fix each edge's reference offset.
+        jump_m: an offset step larger than this between two polls means the edge signal
+            now belongs to another object (or re-appeared): re-reference that edge (m).
+        smoothing_samples: moving average over this many fused drifts (1 = none).
+        slope_samples: window of the least-squares slope for the speed estimate.
+    """
+
+    threshold_m: float
+    reference_samples: int = 3
+    jump_m: float = 0.03
+    smoothing_samples: int = 1
+    slope_samples: int = 5
+    _lead: _EdgeDrift = field(init=False, repr=False)
+    _trail: _EdgeDrift = field(init=False, repr=False)
+    _fused: deque[float] = field(init=False, repr=False)
+    _track: deque[tuple[float, float]] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.threshold_m <= 0.0:
+            raise ControllerError(f"drift threshold must be > 0 m, got {self.threshold_m}")
+        if self.reference_samples < 1 or self.smoothing_samples < 1 or self.slope_samples < 2:
+            raise ControllerError("sample counts must be >= 1 (slope window >= 2)")
+        self._lead = _EdgeDrift(reference_samples=self.reference_samples)
+        self._trail = _EdgeDrift(reference_samples=self.reference_samples)
+        self._fused = deque(maxlen=self.smoothing_samples)
+        self._track = deque(maxlen=self.slope_samples)
+
+    def rereference(self) -> None:
+        """Accept the object's present position on the belt as its new normal.
+
+        Called by the safety logic after a slip alarm has been held, so that an object
+        that slipped once and then rides on is not alarmed forever.
+        """
+        self._lead.reset()
+        self._trail.reset()
+        self._fused.clear()
+        self._track.clear()
+
+    def update(
+        self,
+        *,
+        now_s: float,
+        leading_m: float | None,
+        trailing_m: float | None,
+        belt_position_m: float,
+        belt_speed_m_s: float,
+    ) -> SlipEstimate:
+        """Feed one poll (edges in m on the LAH, belt position in m, belt speed in m/s)."""
+        drifts = [
+            d
+            for d in (
+                self._lead.update(
+                    offset_m=None if leading_m is None else leading_m - belt_position_m,
+                    jump_m=self.jump_m,
+                ),
+                self._trail.update(
+                    offset_m=None if trailing_m is None else trailing_m - belt_position_m,
+                    jump_m=self.jump_m,
+                ),
+            )
+            if d is not None
+        ]
+        if not drifts:
+            self._fused.clear()
+            self._track.clear()
+            return SlipEstimate(at_s=now_s, object_speed_m_s=None, statistic=None, slipping=False)
+        self._fused.append(sum(drifts) / len(drifts))
+        drift_m = sum(self._fused) / len(self._fused)
+        self._track.append((now_s, drift_m))
+        speed = None
+        if len(self._track) >= 2:
+            speed = belt_speed_m_s + _slope(self._track)
+        statistic = abs(drift_m)
+        return SlipEstimate(
+            at_s=now_s,
+            object_speed_m_s=speed,
+            statistic=statistic,
+            slipping=statistic > self.threshold_m,
+        )
+
+
+def _slope(points: deque[tuple[float, float]]) -> float:
+    """Least-squares slope of (t, y) pairs (y per second)."""
+    n = len(points)
+    mean_t = sum(t for t, _ in points) / n
+    mean_y = sum(y for _, y in points) / n
+    den = sum((t - mean_t) ** 2 for t, _ in points)
+    if den == 0.0:
+        return 0.0
+    return sum((t - mean_t) * (y - mean_y) for t, y in points) / den

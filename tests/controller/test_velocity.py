@@ -1,0 +1,164 @@
+"""Velocity (5), the slip test (6), and our drift detector."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from controller.errors import ControllerError
+from controller.velocity import (
+    DriftSlipDetector,
+    PaperSlipDetector,
+    backward_difference_velocity_m_s,
+    is_slipping,
+)
+
+T = 0.04  # the paper's t_s = 40 ms
+PITCH = 0.005  # LAH beam pitch, 5 mm
+
+
+def test_backward_difference_by_hand() -> None:
+    # edges at beams 10, 12, 14 (5 mm): (3*14 - 4*12 + 10) * 5 mm / (2 * 40 ms)
+    # = 4 * 0.005 / 0.08 = 0.25 m/s
+    v = backward_difference_velocity_m_s(
+        edge_m=14 * PITCH, previous_edge_m=12 * PITCH, before_previous_edge_m=10 * PITCH, period_s=T
+    )
+    assert v == pytest.approx(0.25)
+
+
+@given(st.floats(-2.0, 2.0), st.floats(-5.0, 5.0), st.floats(-1.0, 1.0), st.floats(0.005, 0.1))
+def test_backward_difference_is_exact_on_quadratics(
+    v0: float, a: float, x0: float, period: float
+) -> None:
+    # (5) is the exact derivative at t = 0 of a parabola sampled at 0, -T, -2T
+    def x(t: float) -> float:
+        return x0 + v0 * t + 0.5 * a * t * t
+
+    v = backward_difference_velocity_m_s(
+        edge_m=x(0.0),
+        previous_edge_m=x(-period),
+        before_previous_edge_m=x(-2 * period),
+        period_s=period,
+    )
+    assert v == pytest.approx(v0, abs=1e-6)
+
+
+def test_slip_test_6() -> None:
+    assert is_slipping(belt_speed_m_s=0.46, object_speed_m_s=0.30, threshold_m_s=0.1)
+    assert not is_slipping(belt_speed_m_s=0.46, object_speed_m_s=0.40, threshold_m_s=0.1)
+    with pytest.raises(ControllerError):
+        is_slipping(belt_speed_m_s=0.0, object_speed_m_s=0.0, threshold_m_s=0.0)
+
+
+def test_paper_detector_needs_three_samples_and_restarts_on_jumps() -> None:
+    det = PaperSlipDetector(period_s=T, threshold_m_s=0.1, jump_m=0.05)
+    outs = [
+        det.update(now_s=k * T, leading_m=0.1 + 0.012 * k, trailing_m=None, belt_speed_m_s=0.3)
+        for k in range(3)
+    ]
+    assert outs[0].object_speed_m_s is None
+    assert outs[1].object_speed_m_s is None
+    assert outs[2].object_speed_m_s == pytest.approx(0.3)
+    assert not outs[2].slipping
+    # a jump back of 0.2 m (another object) restarts the history
+    out = det.update(now_s=3 * T, leading_m=0.0, trailing_m=None, belt_speed_m_s=0.3)
+    assert out.object_speed_m_s is None
+
+
+def quantize(x: float) -> float:
+    """What an LAH reports for a front at x: the last beam blocked, 5 mm steps."""
+    return math.floor(x / PITCH) * PITCH
+
+
+def test_drift_detector_quiet_without_slip_and_alarms_on_slip() -> None:
+    det = DriftSlipDetector(threshold_m=0.008, reference_samples=3)
+    belt_speed = 0.46
+    alarm_at: float | None = None
+    for k in range(60):
+        now = k * T
+        belt = belt_speed * now
+        slip_m = 0.0 if now < 1.0 else -0.05 * (now - 1.0)  # object lags at 0.05 m/s
+        front = 0.05 + belt + slip_m
+        out = det.update(
+            now_s=now,
+            leading_m=quantize(front),
+            trailing_m=quantize(front - 0.2),
+            belt_position_m=belt,
+            belt_speed_m_s=belt_speed,
+        )
+        if out.slipping and alarm_at is None:
+            alarm_at = now
+        if now < 1.0:
+            assert not out.slipping, f"false alarm at {now:.2f} s"
+    assert alarm_at is not None
+    # drift 8 mm + up to one pitch of quantization at 0.05 m/s: within 0.06 .. 0.30 s
+    assert 1.0 < alarm_at <= 1.0 + (0.008 + PITCH) / 0.05 + T
+
+
+def test_drift_detector_rereferences_when_the_edge_jumps() -> None:
+    det = DriftSlipDetector(threshold_m=0.008, reference_samples=2, jump_m=0.03)
+    for k in range(5):
+        det.update(
+            now_s=k * T,
+            leading_m=0.3 + 0.01 * k,
+            trailing_m=None,
+            belt_position_m=0.01 * k,
+            belt_speed_m_s=0.25,
+        )
+    # leading signal now shows an object 0.2 m further upstream: not a slip
+    out = det.update(
+        now_s=5 * T, leading_m=0.15, trailing_m=None, belt_position_m=0.05, belt_speed_m_s=0.25
+    )
+    assert not out.slipping
+    assert out.statistic is None
+
+
+@given(
+    st.floats(0.05, 2.0),
+    st.floats(0.0, 0.2),
+    st.lists(st.floats(-0.0024, 0.0024), min_size=30, max_size=30),
+)
+def test_drift_detector_never_alarms_on_bounded_noise(
+    speed: float, offset: float, noise: list[float]
+) -> None:
+    # Noise within half a pitch on each edge moves the fused drift by at most one pitch
+    # (reference mean and sample each off by < 2.4 mm): a 5 mm threshold never trips.
+    det = DriftSlipDetector(threshold_m=0.005, reference_samples=3)
+    for k, n in enumerate(noise):
+        belt = speed * k * T
+        out = det.update(
+            now_s=k * T,
+            leading_m=offset + belt + n,
+            trailing_m=None,
+            belt_position_m=belt,
+            belt_speed_m_s=speed,
+        )
+        assert not out.slipping
+
+
+@given(st.floats(0.05, 2.0), st.floats(-0.5, 0.5))
+def test_drift_detector_speed_estimate_sees_relative_speed(speed: float, rel: float) -> None:
+    det = DriftSlipDetector(threshold_m=10.0, reference_samples=2, jump_m=1.0, slope_samples=5)
+    out = None
+    for k in range(10):
+        belt = speed * k * T
+        out = det.update(
+            now_s=k * T,
+            leading_m=0.1 + belt + rel * k * T,
+            trailing_m=None,
+            belt_position_m=belt,
+            belt_speed_m_s=speed,
+        )
+    assert out is not None
+    assert out.object_speed_m_s is not None
+    assert out.object_speed_m_s == pytest.approx(speed + rel, abs=1e-6)
+
+
+def test_drift_detector_rejects_bad_settings() -> None:
+    with pytest.raises(ControllerError):
+        DriftSlipDetector(threshold_m=0.0)
+    with pytest.raises(ControllerError):
+        DriftSlipDetector(threshold_m=0.01, reference_samples=0)
