@@ -1,0 +1,1 @@
+"""The plant model FMU: its variable declaration, C sources and build."""
