@@ -300,7 +300,7 @@ def build_fmu(*, output: Path = DEFAULT_OUTPUT, force: bool = False) -> BuildRes
                 f"compiling the plant failed ({' '.join(command[:2])} ...):\n{result.stderr}"
             )
         (work / "modelDescription.xml").write_text(description)
-        partial = output.with_name(output.name + ".partial")
+        partial = output.with_name(f"{output.name}.{os.getpid()}.partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.write(work / "modelDescription.xml", "modelDescription.xml")
             zf.write(binary, f"binaries/{platform_dir()}/{binary.name}")
