@@ -18,6 +18,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "rig.cli_fmu",
     "rig.cli_plant",
     "emulators.cli_gateway",
+    "emulators.cli_canbus",
 )
 
 
