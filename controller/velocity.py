@@ -181,6 +181,7 @@ class DriftSlipDetector:
     _trail: _EdgeDrift = field(init=False, repr=False)
     _fused: deque[float] = field(init=False, repr=False)
     _track: deque[tuple[float, float]] = field(init=False, repr=False)
+    last_speed_m_s: float | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
         if self.threshold_m <= 0.0:
@@ -230,6 +231,7 @@ class DriftSlipDetector:
         if not drifts:
             self._fused.clear()
             self._track.clear()
+            self.last_speed_m_s = None
             return SlipEstimate(at_s=now_s, object_speed_m_s=None, statistic=None, slipping=False)
         self._fused.append(sum(drifts) / len(drifts))
         drift_m = sum(self._fused) / len(self._fused)
@@ -237,6 +239,7 @@ class DriftSlipDetector:
         speed = None
         if len(self._track) >= 2:
             speed = belt_speed_m_s + _slope(self._track)
+        self.last_speed_m_s = speed
         statistic = abs(drift_m)
         return SlipEstimate(
             at_s=now_s,

@@ -1,0 +1,93 @@
+# The real plant: BL20-PG-EN station at its factory address, drives on can0.
+# Only gateway.host/port and can.interface/channel/bitrate may differ from the rig's
+# variant (the rig derives it with controller.config.with_endpoints).
+# Every field, its unit and default: docs/controller.md.
+gateway:
+  host: 192.168.1.254      # BL20-PG-EN factory default address
+  port: 502
+  unit_id: 1
+  poll_period_s: 0.040     # t_s of the paper
+  request_timeout_s: 0.030
+  read_function: holding   # FC 3 (FC 4 reads the same image)
+  reconnect_initial_s: 0.1
+  reconnect_max_s: 2.0
+  loss_polls_to_safe_state: 5
+
+station:                   # ARCHITECTURE.md default station
+  lah1_leading:  {address: 0x0000, signal_range: 4-20mA, data_format: 16bit-standard}
+  lah1_trailing: {address: 0x0001, signal_range: 4-20mA, data_format: 16bit-standard}
+  lah2_leading:  {address: 0x0002, signal_range: 4-20mA, data_format: 16bit-standard}
+  lah2_trailing: {address: 0x0003, signal_range: 4-20mA, data_format: 16bit-standard}
+  lav_leading:   {address: 0x0004, signal_range: 0-10V,  data_format: 16bit-standard}
+  lav_trailing:  {address: 0x0005, signal_range: 0-10V,  data_format: 16bit-standard}
+  input_start_register: 0x0000
+  status_register: 0x0008            # copy of 0x100C after the analog words
+  group_diagnostic_register: 0x0009
+  group_diagnostic_words: 1
+  status_fault_mask: 0xFFF7          # every 0x100C bit but 3 (I/O configuration changed)
+  output_register: 0x0800            # slot 3 BL20-4DO
+  slip_alarm_bit: 0
+  sensor_fault_bit: 1
+  running_bit: 2
+  safe_state_bit: 3                  # do3 (spare in the default station): safe-state lamp
+  running_toggle_s: 0.5              # do2 heartbeat lamp toggles every 0.5 s
+  over_mA: 20.2
+  under_mA: 3.8
+  wire_break_mA: 3.0
+  over_V: 10.1
+
+sensors:
+  lah1: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.05}
+  lah2: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.01}
+  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1}
+  beta: 1
+
+slip:
+  estimator: drift
+  v_m_m_s: 0.30
+  drift_threshold_m: 0.009
+  reference_samples: 3
+  smoothing_samples: 1
+  jump_m: 0.03
+  alarm_hold_s: 1.0
+
+singulation:
+  cycle_s: 1.0
+  e_d_m: 0.5
+  v_min_m_s: 0.05
+  v_max_m_s: 2.0
+  tau_s: 0.25
+  mu: 0.5
+  c1_speed_m_s: 0.30
+  c2_speed_m_s: 0.46
+  use_law_14: true
+  trigger_mode: predictive
+  trigger_latency_s: 0.0
+  front_window: 8
+  finger_pitch_counts: 1000
+  min_trigger_interval_s: 0.2
+
+can:
+  interface: socketcan
+  channel: can0
+  bitrate: 500000
+  c1_node_id: 1
+  c2_node_id: 2
+  singulator_node_id: 3
+  controller_node_id: 127
+  configure_pdos: true
+  tpdo_event_timer_ms: 10
+  heartbeat_producer_ms: 100
+  heartbeat_timeout_s: 0.5
+  sdo_timeout_s: 0.3
+  enable_timeout_s: 2.0
+  safe_stop_decel_m_s2: 1.0
+
+safety:
+  sensor_fault_polls: 3
+  recovery_healthy_polls: 25
+  auto_recover: true
+  max_consecutive_overruns: 10
+
+log:
+  path: null

@@ -1,0 +1,499 @@
+"""The controller's logic for one poll: pure in the sense of the architecture.
+
+:class:`ControllerCore` holds the estimators' state but does no I/O and reads no clock:
+each :meth:`ControllerCore.step` gets the instant ``now_s``, the input image (or the
+reason there is none) and the drives' actual values, and returns what to command.  The
+runtime shell (controller/runtime.py) does the I/O around it.
+
+Per poll:
+
+1. decode the input image (station.py) and feed the safety supervisor (safety.py);
+2. slip: LAH1 against C1 and LAH2 against C2, with the configured estimator (the
+   paper's (5)+(6) or our drift detector); the slip alarm (do0) is held for
+   ``slip.alarm_hold_s`` after the last slipping sample, after which the drift
+   detector takes the object's new place on the belt as its reference;
+3. singulation: the front of the downstream-most object on LAH1 is tracked as belt
+   position + offset; C1 follows law (14) towards E_D within [v_min, v_max]; the
+   trigger is predicted and scheduled between polls (or, in ``next-poll`` mode, fired
+   at the first poll whose reading is at E_D);
+4. LAV: spacing d_s to the next object when its front reaches the LAV (checked against
+   the envelope (15)), and the object's profile placed by object-based calibration
+   (DC-C) logged when it has passed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from controller.config import ControllerConfig, SlipEstimator, TriggerMode
+from controller.errors import ScalingError
+from controller.profile import LavColumn, lav_column, object_length_m, reconstruct_profile
+from controller.safety import Mode, SafetySupervisor
+from controller.singulation import (
+    FrontEdgeEstimator,
+    TriggerPlan,
+    baseline_trigger_due,
+    desired_speed_m_s,
+    plan_trigger,
+    predict_crossing_at_s,
+    spacing_envelope,
+)
+from controller.station import StationReading, decode_image, output_word
+from controller.velocity import DriftSlipDetector, PaperSlipDetector, SlipEstimate
+
+
+@dataclass(frozen=True, kw_only=True)
+class DriveActuals:
+    """What the runtime knows about one drive at the poll instant.
+
+    Attributes:
+        velocity_m_s: velocity actual (0x606C, mm/s on the wire).
+        position_m: position actual (0x6064, um on the wire).
+        fault: a fault description (statusword FAULT or EMCY), ``None`` when healthy.
+        heartbeat_ok: the drive's heartbeat was seen within the timeout.
+    """
+
+    velocity_m_s: float
+    position_m: float
+    fault: str | None = None
+    heartbeat_ok: bool = True
+
+
+@dataclass(frozen=True, kw_only=True)
+class PollInputs:
+    """Inputs of one poll.
+
+    Attributes:
+        now_s: the poll instant on the runtime's monotonic clock (s).
+        next_poll_at_s: the next poll's deadline (s): triggers before it are scheduled.
+        image: the packed input image, ``None`` if the read failed.
+        gateway_error: why there is no image.
+        c1, c2, singulator: drive actual values (``None``: not available).
+        consecutive_overruns: poll deadlines missed in a row.
+    """
+
+    now_s: float
+    next_poll_at_s: float
+    image: Sequence[int] | None
+    gateway_error: str | None = None
+    c1: DriveActuals | None = None
+    c2: DriveActuals | None = None
+    singulator: DriveActuals | None = None
+    consecutive_overruns: int = 0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Commands:
+    """What the runtime must do after this poll.
+
+    Attributes:
+        c1_speed_m_s, c2_speed_m_s: target velocities (0 in the safe state).
+        output_word: value for the output register (0x0800).
+        trigger: when to send the singulator's next set-point, if due before next poll.
+        safe_state: the line is in the safe state.
+        reset_drive_faults: recovery: send a fault reset to faulted drives.
+        events: records for the event log.
+    """
+
+    c1_speed_m_s: float
+    c2_speed_m_s: float
+    output_word: int
+    trigger: TriggerPlan | None
+    safe_state: bool
+    reset_drive_faults: bool
+    events: tuple[dict[str, Any], ...]
+
+
+def _make_detector(config: ControllerConfig) -> PaperSlipDetector | DriftSlipDetector:
+    slip = config.slip
+    if slip.estimator is SlipEstimator.PAPER:
+        return PaperSlipDetector(
+            period_s=config.gateway.poll_period_s, threshold_m_s=slip.v_m_m_s, jump_m=slip.jump_m
+        )
+    return DriftSlipDetector(
+        threshold_m=slip.drift_threshold_m,
+        reference_samples=slip.reference_samples,
+        smoothing_samples=slip.smoothing_samples,
+        jump_m=slip.jump_m,
+    )
+
+
+@dataclass(kw_only=True)
+class _SlipChannel:
+    name: str
+    detector: PaperSlipDetector | DriftSlipDetector
+    alarm_until_s: float | None = None
+
+    def update(
+        self,
+        *,
+        now_s: float,
+        leading_m: float | None,
+        trailing_m: float | None,
+        drive: DriveActuals,
+    ) -> SlipEstimate:
+        if isinstance(self.detector, PaperSlipDetector):
+            return self.detector.update(
+                now_s=now_s,
+                leading_m=leading_m,
+                trailing_m=trailing_m,
+                belt_speed_m_s=drive.velocity_m_s,
+            )
+        return self.detector.update(
+            now_s=now_s,
+            leading_m=leading_m,
+            trailing_m=trailing_m,
+            belt_position_m=drive.position_m,
+            belt_speed_m_s=drive.velocity_m_s,
+        )
+
+    def reset(self) -> None:
+        if isinstance(self.detector, PaperSlipDetector):
+            self.detector.reset()
+        else:
+            self.detector.rereference()
+
+
+@dataclass(kw_only=True)
+class ControllerCore:
+    """One production controller's logic (see the module docstring)."""
+
+    config: ControllerConfig
+    safety: SafetySupervisor = field(init=False)
+    _slip: dict[str, _SlipChannel] = field(init=False, repr=False)
+    _front: FrontEdgeEstimator = field(init=False, repr=False)
+    _armed: bool = field(default=True, repr=False)
+    _last_lead_offset_m: float | None = field(default=None, repr=False)
+    _cycle_start_s: float | None = field(default=None, repr=False)
+    _last_trigger_s: float | None = field(default=None, repr=False)
+    _prev_c1: tuple[float, float] | None = field(default=None, repr=False)
+    _lav_columns: list[LavColumn | None] = field(default_factory=list, repr=False)
+    _lav_speeds: list[float] = field(default_factory=list, repr=False)
+    _lav_occupied: bool = field(default=False, repr=False)
+    triggers: int = 0
+
+    def __post_init__(self) -> None:
+        cfg = self.config
+        self.safety = SafetySupervisor(
+            gateway_loss_polls=cfg.gateway.loss_polls_to_safe_state,
+            sensor_fault_polls=cfg.safety.sensor_fault_polls,
+            recovery_healthy_polls=cfg.safety.recovery_healthy_polls,
+            max_consecutive_overruns=cfg.safety.max_consecutive_overruns,
+            auto_recover=cfg.safety.auto_recover,
+        )
+        self._slip = {
+            "lah1": _SlipChannel(name="lah1", detector=_make_detector(cfg)),
+            "lah2": _SlipChannel(name="lah2", detector=_make_detector(cfg)),
+        }
+        self._front = FrontEdgeEstimator(
+            pitch_m=cfg.sensors.lah1.pitch_m,
+            window=cfg.singulation.front_window,
+            jump_m=cfg.slip.jump_m,
+        )
+
+    # -- one poll -------------------------------------------------------------------
+
+    def step(self, inputs: PollInputs) -> Commands:
+        """Run one poll's logic (no I/O, no clock)."""
+        cfg = self.config
+        now = inputs.now_s
+        events: list[dict[str, Any]] = []
+        reading: StationReading | None = None
+        gateway_ok = inputs.image is not None
+        sensor_faults: list[str] = []
+        if inputs.image is not None:
+            try:
+                reading = decode_image(image=inputs.image, station=cfg.station, sensors=cfg.sensors)
+                sensor_faults = list(reading.faults)
+            except ScalingError as exc:
+                gateway_ok = False
+                events.append({"event": "bad_image", "at_s": now, "error": str(exc)})
+        drive_faults, heartbeat_losses = self._drive_health(inputs)
+        status = self.safety.update(
+            now_s=now,
+            gateway_ok=gateway_ok,
+            sensor_faults=sensor_faults,
+            drive_faults=drive_faults,
+            heartbeat_losses=heartbeat_losses,
+            consecutive_overruns=inputs.consecutive_overruns,
+        )
+        events.extend(status.events)
+        if status.recovered:
+            self._reset_tracking()
+        slip_alarm = False
+        trigger: TriggerPlan | None = None
+        c1_speed = 0.0
+        c2_speed = 0.0
+        if status.mode is Mode.RUNNING and reading is not None and inputs.c1 is not None:
+            slip_alarm = self._slip_step(now=now, reading=reading, inputs=inputs, events=events)
+            c1_speed, trigger = self._singulation_step(
+                now=now,
+                reading=reading,
+                c1=inputs.c1,
+                next_poll_at_s=inputs.next_poll_at_s,
+                events=events,
+            )
+            c2_speed = cfg.singulation.c2_speed_m_s
+            self._lav_step(now=now, reading=reading, c1=inputs.c1, events=events)
+        elif status.mode is Mode.RUNNING:
+            # Running but without a fresh image (inside the loss allowance): hold the
+            # nominal line speeds, no new decisions.
+            c1_speed = cfg.singulation.c1_speed_m_s
+            c2_speed = cfg.singulation.c2_speed_m_s
+        running_lamp = status.mode is Mode.RUNNING and (
+            int(now / cfg.station.running_toggle_s) % 2 == 0
+        )
+        word = output_word(
+            station=cfg.station,
+            slip_alarm=slip_alarm,
+            sensor_fault=status.sensor_fault,
+            running=running_lamp,
+            safe_state=status.mode is Mode.SAFE,
+        )
+        if inputs.c1 is not None:
+            self._prev_c1 = (now, inputs.c1.velocity_m_s)
+        return Commands(
+            c1_speed_m_s=c1_speed,
+            c2_speed_m_s=c2_speed,
+            output_word=word,
+            trigger=trigger,
+            safe_state=status.mode is Mode.SAFE,
+            reset_drive_faults=status.recovered,
+            events=tuple(events),
+        )
+
+    def note_trigger_sent(self, *, at_s: float) -> None:
+        """The runtime sent the set-point at ``at_s``: a new cycle starts."""
+        self._last_trigger_s = at_s
+        self._cycle_start_s = at_s
+        self.triggers += 1
+
+    # -- pieces ---------------------------------------------------------------------
+
+    @staticmethod
+    def _drive_health(inputs: PollInputs) -> tuple[list[str], list[str]]:
+        faults: list[str] = []
+        lost: list[str] = []
+        for name, drive in (
+            ("c1", inputs.c1),
+            ("c2", inputs.c2),
+            ("singulator", inputs.singulator),
+        ):
+            if drive is None:
+                faults.append(f"{name}: no actual values")
+                continue
+            if drive.fault is not None:
+                faults.append(f"{name}: {drive.fault}")
+            if not drive.heartbeat_ok:
+                lost.append(f"{name}: heartbeat lost")
+        return faults, lost
+
+    def _reset_tracking(self) -> None:
+        for channel in self._slip.values():
+            channel.reset()
+            channel.alarm_until_s = None
+        self._front.reset()
+        self._armed = True
+        self._last_lead_offset_m = None
+        self._cycle_start_s = None
+        self._lav_columns.clear()
+        self._lav_speeds.clear()
+        self._lav_occupied = False
+
+    def _slip_step(
+        self,
+        *,
+        now: float,
+        reading: StationReading,
+        inputs: PollInputs,
+        events: list[dict[str, Any]],
+    ) -> bool:
+        alarm = False
+        for name, pair, drive in (
+            ("lah1", reading.lah1, inputs.c1),
+            ("lah2", reading.lah2, inputs.c2),
+        ):
+            channel = self._slip[name]
+            if drive is None or pair is None:
+                channel.reset()
+                continue
+            if name == "lah1" and not self._armed:
+                # The singulated object is being pushed onto C2: it does not ride C1.
+                channel.reset()
+                continue
+            estimate = channel.update(
+                now_s=now, leading_m=pair.leading_m, trailing_m=pair.trailing_m, drive=drive
+            )
+            if estimate.slipping:
+                if channel.alarm_until_s is None:
+                    events.append(
+                        {
+                            "event": "slip_alarm_set",
+                            "at_s": now,
+                            "sensor": name,
+                            "statistic": estimate.statistic,
+                            "object_speed_m_s": estimate.object_speed_m_s,
+                            "belt_speed_m_s": drive.velocity_m_s,
+                        }
+                    )
+                channel.alarm_until_s = now + self.config.slip.alarm_hold_s
+            if channel.alarm_until_s is not None:
+                if now >= channel.alarm_until_s:
+                    events.append({"event": "slip_alarm_cleared", "at_s": now, "sensor": name})
+                    channel.alarm_until_s = None
+                    channel.reset()
+                else:
+                    alarm = True
+        return alarm
+
+    def _singulation_step(
+        self,
+        *,
+        now: float,
+        reading: StationReading,
+        c1: DriveActuals,
+        next_poll_at_s: float,
+        events: list[dict[str, Any]],
+    ) -> tuple[float, TriggerPlan | None]:
+        sing = self.config.singulation
+        lead = None if reading.lah1 is None else reading.lah1.leading_m
+        if lead is None:
+            self._front.reset()
+            self._last_lead_offset_m = None
+            self._armed = True
+        else:
+            offset = lead - c1.position_m
+            if (
+                self._last_lead_offset_m is not None
+                and offset - self._last_lead_offset_m < -self.config.slip.jump_m
+            ):
+                # The leading signal stepped upstream: the downstream object has left
+                # the array (singulated) and the next one is now the front.
+                self._front.reset()
+                self._armed = True
+                events.append({"event": "next_object", "at_s": now, "front_m": lead})
+            self._last_lead_offset_m = offset
+            if self._armed:
+                self._front.update(leading_m=lead, belt_position_m=c1.position_m)
+        front = self._front.front_m(belt_position_m=c1.position_m) if self._armed else None
+        if front is None:
+            return sing.c1_speed_m_s, None
+        if self._cycle_start_s is None:
+            self._cycle_start_s = now
+        if sing.use_law_14:
+            speed = desired_speed_m_s(
+                distance_to_go_m=sing.e_d_m - front,
+                elapsed_s=now - self._cycle_start_s,
+                cycle_s=sing.cycle_s,
+                v_min_m_s=sing.v_min_m_s,
+                v_max_m_s=sing.v_max_m_s,
+            )
+        else:
+            speed = sing.c1_speed_m_s
+        if (
+            self._last_trigger_s is not None
+            and now - self._last_trigger_s < sing.min_trigger_interval_s
+        ):
+            return speed, None
+        plan: TriggerPlan | None = None
+        if sing.trigger_mode is TriggerMode.NEXT_POLL:
+            if baseline_trigger_due(measured_front_m=lead, target_m=sing.e_d_m):
+                plan = TriggerPlan(fire_at_s=now, predicted_crossing_at_s=now)
+        elif self._front.samples >= min(3, sing.front_window):
+            accel = 0.0
+            if self._prev_c1 is not None and now > self._prev_c1[0]:
+                accel = (c1.velocity_m_s - self._prev_c1[1]) / (now - self._prev_c1[0])
+            crossing = predict_crossing_at_s(
+                now_s=now,
+                front_m=front,
+                target_m=sing.e_d_m,
+                speed_m_s=c1.velocity_m_s,
+                accel_m_s2=accel,
+            )
+            plan = plan_trigger(
+                now_s=now,
+                next_poll_at_s=next_poll_at_s,
+                crossing_at_s=crossing,
+                latency_s=sing.trigger_latency_s,
+            )
+        if plan is not None:
+            self._armed = False
+            events.append(
+                {
+                    "event": "trigger_planned",
+                    "at_s": now,
+                    "fire_at_s": plan.fire_at_s,
+                    "front_m": front,
+                    "e_d_m": sing.e_d_m,
+                    "mode": sing.trigger_mode.value,
+                }
+            )
+        return speed, plan
+
+    def _lav_step(
+        self,
+        *,
+        now: float,
+        reading: StationReading,
+        c1: DriveActuals,
+        events: list[dict[str, Any]],
+    ) -> None:
+        lav = self.config.sensors.lav
+        column = lav_column(
+            first_beam=reading.lav_first_beam,
+            last_beam=reading.lav_last_beam,
+            first_beam_m=lav.first_beam_m,
+            pitch_m=lav.pitch_m,
+        )
+        if column is not None and not self._lav_occupied:
+            self._lav_occupied = True
+            front = self._front.front_m(belt_position_m=c1.position_m) if self._armed else None
+            if front is not None:
+                spacing = front - lav.x_m
+                sing = self.config.singulation
+                env = spacing_envelope(
+                    cycle_s=sing.cycle_s,
+                    tau_s=sing.tau_s,
+                    mu=sing.mu,
+                    v_min_m_s=sing.v_min_m_s,
+                    v_max_m_s=sing.v_max_m_s,
+                )
+                events.append(
+                    {
+                        "event": "spacing",
+                        "at_s": now,
+                        "spacing_m": spacing,
+                        "d_min_m": env.d_min_m,
+                        "d_max_m": env.d_max_m,
+                        "within_envelope": env.admits(spacing),
+                    }
+                )
+        if self._lav_occupied:
+            self._lav_columns.append(column)
+            estimate_speed = c1.velocity_m_s
+            detector = self._slip["lah1"].detector
+            if isinstance(detector, DriftSlipDetector) and self._armed:
+                speed = detector.last_speed_m_s
+                if speed is not None:
+                    estimate_speed = speed
+            self._lav_speeds.append(estimate_speed)
+        if column is None and self._lav_occupied:
+            self._lav_occupied = False
+            profile = reconstruct_profile(
+                columns=self._lav_columns,
+                speeds_m_s=self._lav_speeds,
+                period_s=self.config.gateway.poll_period_s,
+            )
+            events.append(
+                {
+                    "event": "profile",
+                    "at_s": now,
+                    "columns": len(profile),
+                    "length_m": object_length_m(profile),
+                    "height_m": max((p.top_m for p in profile), default=0.0),
+                }
+            )
+            self._lav_columns.clear()
+            self._lav_speeds.clear()

@@ -1,0 +1,190 @@
+"""ControllerCore on a manual clock: trigger timing, slip alarm, safe state, recovery."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from controller.config import ControllerConfig, SlipEstimator, TriggerMode
+from controller.core import Commands, ControllerCore, DriveActuals, PollInputs
+from tests.controller.helpers import image, lah_beam_of, plant_config
+
+T = 0.04
+
+
+def config(**singulation: Any) -> ControllerConfig:
+    cfg = plant_config()
+    sing = cfg.singulation.model_copy(update={"use_law_14": False, **singulation})
+    return cfg.model_copy(update={"singulation": sing})
+
+
+def drive(speed: float, position: float, **kw: Any) -> DriveActuals:
+    return DriveActuals(velocity_m_s=speed, position_m=position, **kw)
+
+
+def run_belt(
+    core: ControllerCore,
+    *,
+    polls: int,
+    speed: float,
+    front0: float,
+    slip: Any = None,
+    start_s: float = 0.0,
+    length: float = 0.2,
+) -> list[tuple[float, Commands]]:
+    """An object of `length` riding C1 at `speed` (minus `slip(t)` metres) under LAH1."""
+    out = []
+    for k in range(polls):
+        now = start_s + k * T
+        belt = speed * now
+        front = front0 + belt - (slip(now) if slip else 0.0)
+        lead = lah_beam_of(front)
+        trail = lah_beam_of(front - length)
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(lah1=(lead, None if trail is None else trail + 1)),
+                c1=drive(speed, belt),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        if cmd.trigger is not None:
+            core.note_trigger_sent(at_s=cmd.trigger.fire_at_s)
+        out.append((now, cmd))
+    return out
+
+
+def test_predictive_trigger_lands_between_polls_at_e_d() -> None:
+    core = ControllerCore(config=config())
+    speed, front0, e_d = 0.46, 0.2113, 0.5
+    results = run_belt(core, polls=40, speed=speed, front0=front0)
+    plans = [(now, c.trigger) for now, c in results if c.trigger is not None]
+    assert len(plans) == 1
+    now, plan = plans[0]
+    assert plan is not None
+    truth_crossing = (e_d - front0) / speed
+    assert now <= plan.fire_at_s < now + T  # scheduled between polls
+    # quantization 5 mm averaged over 8 samples: within 4 mm of E_D at 0.46 m/s
+    assert abs(plan.fire_at_s - truth_crossing) * speed < 0.004
+
+
+def test_next_poll_baseline_fires_at_the_first_poll_past_e_d() -> None:
+    core = ControllerCore(config=config(trigger_mode=TriggerMode.NEXT_POLL))
+    speed, front0 = 0.46, 0.2113
+    results = run_belt(core, polls=40, speed=speed, front0=front0)
+    fired = [now for now, c in results if c.trigger is not None]
+    assert len(fired) == 1
+    # the first poll whose quantized leading edge is at or beyond 0.5 m
+    expected = next(
+        k * T for k in range(40) if ((lah_beam_of(front0 + speed * k * T) or 0) - 1) * 0.005 >= 0.5
+    )
+    assert fired[0] == pytest.approx(expected)
+
+
+def test_slip_raises_do0_and_clears_after_the_hold() -> None:
+    core = ControllerCore(config=config(e_d_m=5.0))  # no trigger in this test
+
+    def slip(now: float) -> float:  # the object falls behind at 0.1 m/s from t = 0.4 s
+        return 0.0 if now < 0.4 else min(0.1 * (now - 0.4), 0.02)
+
+    results = run_belt(core, polls=30, speed=0.3, front0=0.15, slip=slip)
+    alarm = [now for now, c in results if c.output_word & 0b1]
+    assert alarm, "slip not detected"
+    assert all(now >= 0.4 for now in alarm)
+    # 9 mm drift + 1 pitch quantization at 0.1 m/s: alarm within 0.14 s + one poll
+    assert alarm[0] - 0.4 <= 0.14 + T
+    assert any(e["event"] == "slip_alarm_set" for _, c in results for e in c.events)
+
+
+def test_paper_estimator_is_selectable() -> None:
+    cfg = plant_config()
+    cfg = cfg.model_copy(
+        update={"slip": cfg.slip.model_copy(update={"estimator": SlipEstimator.PAPER})}
+    )
+    core = ControllerCore(config=cfg)
+    results = run_belt(core, polls=20, speed=0.3, front0=0.15)
+    assert not any(c.output_word & 0b1 for _, c in results)
+
+
+def test_running_lamp_toggles_and_safe_state_on_sensor_fault_then_recovery() -> None:
+    core = ControllerCore(config=config())
+    lamps = []
+    for k in range(30):
+        cmd = core.step(
+            PollInputs(
+                now_s=k * T,
+                next_poll_at_s=(k + 1) * T,
+                image=image(),
+                c1=drive(0.3, 0.0),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        lamps.append(bool(cmd.output_word & 0b100))
+    assert True in lamps
+    assert False in lamps  # do2 toggles every 0.5 s
+    broken = image(lah1_lead_mA=1.0)  # wire break on LAH1 leading
+    cmds = [
+        core.step(
+            PollInputs(
+                now_s=2 + k * T,
+                next_poll_at_s=2 + (k + 1) * T,
+                image=broken,
+                c1=drive(0.3, 0.0),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        for k in range(3)
+    ]
+    assert [c.safe_state for c in cmds] == [False, False, True]
+    safe = cmds[-1]
+    assert (safe.c1_speed_m_s, safe.c2_speed_m_s) == (0.0, 0.0)
+    assert safe.output_word == 0b1010  # do1 sensor fault + do3 safe state, lamp off
+    cmds = [
+        core.step(
+            PollInputs(
+                now_s=3 + k * T,
+                next_poll_at_s=3 + (k + 1) * T,
+                image=image(),
+                c1=drive(0.0, 0.0),
+                c2=drive(0.0, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        for k in range(25)
+    ]
+    assert all(c.safe_state for c in cmds[:-1])
+    assert not cmds[-1].safe_state
+    assert cmds[-1].reset_drive_faults
+
+
+def test_gateway_loss_goes_safe_after_the_allowance() -> None:
+    core = ControllerCore(config=config())
+    cmds = [
+        core.step(
+            PollInputs(
+                now_s=k * T,
+                next_poll_at_s=(k + 1) * T,
+                image=None,
+                gateway_error="timeout",
+                c1=drive(0.3, 0.0),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        for k in range(6)
+    ]
+    assert [c.safe_state for c in cmds] == [False] * 5 + [True]
+    assert cmds[0].c1_speed_m_s == 0.3  # inside the allowance: nominal speed held
+
+
+def test_law_14_speeds_up_towards_e_d() -> None:
+    core = ControllerCore(config=config(use_law_14=True, e_d_m=0.5))
+    results = run_belt(core, polls=10, speed=0.3, front0=0.05)
+    speeds = [c.c1_speed_m_s for _, c in results[3:]]
+    assert all(0.05 <= s <= 2.0 for s in speeds)
+    assert speeds[-1] > speeds[0]
