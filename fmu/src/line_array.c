@@ -7,21 +7,45 @@
  * modes; the analog outputs are proportional to the measured beam number b:
  *   signal = out_zero + (out_full - out_zero) * b / N,
  * and show the configured nothing-blocked value when b = 0. */
+#include <math.h>
+#include <string.h>
+
 #include "physics.h"
 
-static int beam_blocked(const LineArray *la, int beam, const Object *objects,
-                        const int *active, int n_objects) {
-    const double offset = (beam - 1) * la->pitch_m;
-    const double x = la->vertical ? la->x_m : la->x_m + offset;
-    const double y = la->vertical ? la->height_m + offset : la->height_m;
-    int k;
-    if (beam == la->stuck_made_beam) return 0;
-    if (beam == la->stuck_blocked_beam) return 1;
-    if (la->blank_first > 0 && beam >= la->blank_first && beam <= la->blank_last) return 0;
+/* Mark in blocked[1..N] the beams whose line crosses an object's silhouette. Only the
+ * beams within an object's extent are tested, so a scan costs O(N + beams covered). */
+static void mark_objects(const LineArray *la, unsigned char *blocked, const Object *objects,
+                         const int *active, int n_objects) {
+    int k, beam;
     for (k = 0; k < n_objects; ++k) {
-        if (active[k] && object_covers(&objects[k], x, y)) return 1;
+        const Object *o = &objects[k];
+        const double rear = o->front_m - o->length_m;
+        if (!active[k]) continue;
+        if (la->vertical) {
+            /* beams y0 + (i-1) pitch at x: blocked from the surface up to the top there */
+            const double top = object_top_m(o, la->x_m - rear);
+            for (beam = 1; beam <= la->beams; ++beam) {
+                const double y = la->height_m + (beam - 1) * la->pitch_m;
+                if (top < 0.0 || y > top) break;
+                if (y >= 0.0) blocked[beam] = 1;
+            }
+        } else {
+            /* one beam of margin each side; object_covers decides at the boundary */
+            double lo = ceil((rear - la->x_m) / la->pitch_m);
+            double hi = floor((o->front_m - la->x_m) / la->pitch_m) + 2.0;
+            int first, last;
+            lo = lo < 1.0 ? 1.0 : lo; /* clamped in double: no overflow on far objects */
+            hi = hi > la->beams ? la->beams : hi;
+            if (hi < lo) continue;
+            first = (int)lo;
+            last = (int)hi;
+            for (beam = first; beam <= last; ++beam) {
+                if (!blocked[beam] &&
+                    object_covers(o, la->x_m + (beam - 1) * la->pitch_m, la->height_m))
+                    blocked[beam] = 1;
+            }
+        }
     }
-    return 0;
 }
 
 static int measure(MeasurementMode mode, int first, int last, int total) {
@@ -48,9 +72,16 @@ double line_array_output(const LineArray *la, int beam, double previous) {
 }
 
 void line_array_scan(LineArray *la, const Object *objects, const int *active, int n_objects) {
+    unsigned char blocked[LINE_ARRAY_MAX_BEAMS + 1];
     int beam, first = 0, last = 0, total = 0;
+    memset(blocked, 0, (size_t)la->beams + 1);
+    mark_objects(la, blocked, objects, active, n_objects);
+    if (la->blank_first > 0)
+        for (beam = la->blank_first; beam <= la->blank_last; ++beam) blocked[beam] = 0;
+    if (la->stuck_blocked_beam > 0) blocked[la->stuck_blocked_beam] = 1;
+    if (la->stuck_made_beam > 0) blocked[la->stuck_made_beam] = 0;
     for (beam = 1; beam <= la->beams; ++beam) {
-        if (beam_blocked(la, beam, objects, active, n_objects)) {
+        if (blocked[beam]) {
             if (first == 0) first = beam;
             last = beam;
             ++total;

@@ -117,8 +117,9 @@ static int check_arrays(const ModelState *s, char *err, size_t err_size) {
         const int beams = s->i[I_ARR_BEAMS(a)];
         const int first = s->i[I_ARR_BLANK_FIRST(a)], last = s->i[I_ARR_BLANK_LAST(a)];
         const int nothing = s->i[I_ARR_NOTHING_BLOCKED(a)];
-        if (beams < 1 || beams > 4096)
-            FAIL("%s = %d must lie in 1..4096", INTEGER_NAMES[I_ARR_BEAMS(a)], beams);
+        if (beams < 1 || beams > LINE_ARRAY_MAX_BEAMS)
+            FAIL("%s = %d must lie in 1..%d", INTEGER_NAMES[I_ARR_BEAMS(a)], beams,
+                 LINE_ARRAY_MAX_BEAMS);
         if (s->r[R_ARR_PITCH_M(a)] <= 0.0)
             FAIL("%s = %g must be > 0", REAL_NAMES[R_ARR_PITCH_M(a)], s->r[R_ARR_PITCH_M(a)]);
         if (s->r[R_ARR_SCAN_PERIOD_S(a)] <= 0.0)

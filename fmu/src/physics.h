@@ -80,6 +80,7 @@ double object_step(Object *o, const SurfaceMotion *s, double walk_speed_m_s, dou
 int object_can_stick(const Object *o, double surface_accel_m_s2, double g_m_s2);
 
 /* ---- line_array.c: Banner-style line array with analog outputs */
+#define LINE_ARRAY_MAX_BEAMS 4096
 typedef enum { MODE_FBB = 1, MODE_LBB = 2, MODE_TBB = 3, MODE_MBB = 10 } MeasurementMode;
 typedef enum { NOTHING_MINIMUM = 0, NOTHING_MAXIMUM = 1, NOTHING_HOLD = 2 } NothingBlocked;
 
