@@ -104,14 +104,17 @@ def nominal_fraction(*, value: float, ai_range: AiRange) -> float:
 def to_raw(*, value: float, ai_range: AiRange, data_format: AiFormat, diag: int = 0) -> int:
     """Convert a filtered input value (mA or V) to the channel's 16-bit process value.
 
-    16-bit standard: ``round(fraction * 32767)`` saturated to INT16 [V], returned as the
+    16-bit standard: ``round(fraction * 32767)`` saturated to INT16 [V] (``* 32768`` for
+    negative voltages in -10..10 V, so that -10 V reads 0x8000 [V]), returned as the
     unsigned register word (two's complement). 12-bit left-justified: ``round(fraction *
     2047)`` for bipolar or ``round(fraction * 4095)`` for unipolar ranges in bits 15..4,
     the channel's diagnostic bits in bits 3..0 [V layout, I bit meaning].
     """
     fraction = nominal_fraction(value=value, ai_range=ai_range)
     if data_format is AiFormat.STANDARD_16BIT:
-        raw = max(INT16_MIN, min(INT16_MAX, round(fraction * INT16_MAX)))
+        # -10..10 V: -10 V -> 0x8000 [V], so the negative half scales by 32768.
+        scale = -INT16_MIN if ai_range is AiRange.V_PM10 and fraction < 0.0 else INT16_MAX
+        raw = max(INT16_MIN, min(INT16_MAX, round(fraction * scale)))
         return raw & 0xFFFF
     if ai_range is AiRange.V_PM10:
         value12 = max(-2048, min(2047, round(fraction * 2047))) & 0x0FFF

@@ -210,6 +210,7 @@ class Bl20Gateway:
                     on_change=self._record_change,
                 )
         self.wiring = Wiring(channels=wiring_keys)
+        self._plant_values: dict[ChannelKey, float] = {}
         self._fed = False
         # Packed image layout: word-oriented input modules first, then digital inputs
         # (none of the supported modules has any), then status copy and group diagnostics.
@@ -266,16 +267,21 @@ class Bl20Gateway:
                 if name in PLANT_SIGNALS:
                     continue
                 raise GatewayError(f"unknown plant signal {name!r}")
-            module = self.modules[key.slot]
-            assert isinstance(module, Bl20Ai4)
-            measured = self.wiring.apply(key=key, value=value, at_s=at_s)
-            module.set_input(channel=key.channel, value=measured, at_s=at_s)
+            self._plant_values[key] = value
+            self._apply_wire(key=key, at_s=at_s)
         if not self._fed:
             self._fed = True
             for slot in self._ai_slots:
                 module = self.modules[slot]
                 assert isinstance(module, Bl20Ai4)
                 module.prime()
+
+    def _apply_wire(self, *, key: ChannelKey, at_s: float) -> None:
+        module = self.modules[key.slot]
+        assert isinstance(module, Bl20Ai4)
+        value = self._plant_values.get(key, 0.0)
+        measured = self.wiring.apply(key=key, value=value, at_s=at_s)
+        module.set_input(channel=key.channel, value=measured, at_s=max(at_s, self._now_s))
 
     def advance_to(self, now_s: float) -> None:
         """Advance filters, conversions and the watchdog to ``now_s`` (s). Earlier instants
@@ -305,7 +311,8 @@ class Bl20Gateway:
         channel: int | None = None,
     ) -> None:
         """Switch electrical faults on (or off with ``faults=()``) for the channel fed by
-        ``signal`` or at ``slot``/``channel``. Raises GatewayError for an unknown target."""
+        ``signal`` or at ``slot``/``channel``, acting from ``at_s`` on the plant value last
+        fed. Raises GatewayError for an unknown target."""
         if signal is not None:
             key = self._signal_channels.get(signal)
             if key is None:
@@ -318,6 +325,9 @@ class Bl20Gateway:
             self.wiring.set_faults(key=key, faults=faults, at_s=at_s)
         except WiringError as exc:
             raise GatewayError(str(exc)) from exc
+        # The fault acts from its instant on, on the plant value now on the wire.
+        self.advance_to(at_s)
+        self._apply_wire(key=key, at_s=at_s)
 
     def measured_values(self, slot: int) -> tuple[float, ...]:
         """Converted (filtered) value of each channel of an analog slot, mA or V."""

@@ -1,0 +1,15 @@
+"""Gateway tests: every test is checked for leaked threads, sockets and subprocesses."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+
+from tests.gateway.helpers import no_leaks
+
+
+@pytest.fixture(autouse=True)
+def leak_check() -> Iterator[None]:
+    with no_leaks():
+        yield
