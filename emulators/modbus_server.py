@@ -459,7 +459,6 @@ class Bl20FramingSeam(ModbusProtocol):
             owner.before_request(now_s)
         gateway = owner.gateway
         gateway.begin_request(now_s=now_s)
-        self._arm_idle_timer()
         fc = pdu[0]
         state = owner.faults.state
         allowed = gateway.station.gateway.unit_ids
@@ -482,6 +481,7 @@ class Bl20FramingSeam(ModbusProtocol):
         response.transaction_id = transaction_id
         response.dev_id = unit_id
         frame = self._framer.buildFrame(response)
+        self._arm_idle_timer()  # after the request: it may have written 0x1131
         dropped = owner.faults.should_drop()
         owner.record(
             ModbusEvent(

@@ -4,6 +4,7 @@ an asyncio MBAP client, and the leak checks."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import struct
 import threading
@@ -98,10 +99,9 @@ class AsyncMbap:
 
     async def close(self) -> None:
         self.writer.close()
-        try:
+        # the server may have reset it: closed all the same
+        with contextlib.suppress(ConnectionError, OSError):
             await self.writer.wait_closed()
-        except (ConnectionError, OSError):
-            pass  # the server reset it: closed all the same
 
     def next_tid(self) -> int:
         self._tid = (self._tid + 1) & 0xFFFF

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import pytest
 
+from emulators.bl20_4do import DoChange
 from emulators.bl20_gateway import (
     CONNECTION_MODE,
     CONNECTION_TIMEOUT,
@@ -35,7 +36,6 @@ from emulators.bl20_gateway import (
     ExcCode,
     GatewayError,
 )
-from emulators.bl20_4do import DoChange
 from tests.gateway.helpers import STEADY_VALUES, default_station, steady_gateway
 
 PACKED_DEFAULT = [16384, 0x7FFF, 0, 8192, 16384, 0x7FFF, 0, 0, 0, 0]

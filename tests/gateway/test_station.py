@@ -27,7 +27,8 @@ def test_default_station_is_the_architecture_one() -> None:
         "BL20-4DO-24VDC-0.5A-P",
     ]
     slot1, slot2, slot3 = station.slots
-    assert isinstance(slot1, AiSlotSpec) and isinstance(slot2, AiSlotSpec)
+    assert isinstance(slot1, AiSlotSpec)
+    assert isinstance(slot2, AiSlotSpec)
     assert isinstance(slot3, DoSlotSpec)
     assert [(c.channel, c.signal, c.ai_range) for c in slot1.channels] == [
         (0, "lah1_leading_mA", AiRange.MA_4_20),
@@ -74,7 +75,9 @@ def test_unknown_module_names_file_slot_and_field(tmp_path: Path) -> None:
         data["slots"][1]["module"] = "BL20-2AI-THERMO-PI"
 
     message = error_of(tmp_path, edit)
-    assert "slot 2" in message and "field module" in message and "unknown module" in message
+    assert "slot 2" in message
+    assert "field module" in message
+    assert "unknown module" in message
 
 
 def test_channel_out_of_range_names_slot_and_field(tmp_path: Path) -> None:
@@ -82,7 +85,8 @@ def test_channel_out_of_range_names_slot_and_field(tmp_path: Path) -> None:
         data["slots"][0]["channels"][3]["channel"] = 4
 
     message = error_of(tmp_path, edit)
-    assert "slot 1" in message and "field channels[3].channel" in message
+    assert "slot 1" in message
+    assert "field channels[3].channel" in message
     assert "out of range 0..3" in message
 
 
@@ -91,7 +95,8 @@ def test_duplicate_signal_names_both_places(tmp_path: Path) -> None:
         data["slots"][1]["channels"][1]["signal"] = "lav_leading_V"
 
     message = error_of(tmp_path, edit)
-    assert "slot 2" in message and "field channels[1].signal" in message
+    assert "slot 2" in message
+    assert "field channels[1].signal" in message
     assert "duplicate signal 'lav_leading_V' (already on slot 2 channel 0)" in message
 
 
@@ -100,13 +105,17 @@ def test_unknown_signal_and_unit_mismatch(tmp_path: Path) -> None:
         data["slots"][0]["channels"][0]["signal"] = "lah3_leading_mA"
 
     message = error_of(tmp_path, unknown)
-    assert "slot 1" in message and "channels[0].signal" in message and "unknown signal" in message
+    assert "slot 1" in message
+    assert "channels[0].signal" in message
+    assert "unknown signal" in message
 
     def mismatch(data: dict) -> None:  # type: ignore[type-arg]
         data["slots"][1]["channels"][0]["range"] = "4-20mA"
 
     message = error_of(tmp_path, mismatch)
-    assert "slot 2" in message and "channels[0].signal" in message and "in V" in message
+    assert "slot 2" in message
+    assert "channels[0].signal" in message
+    assert "in V" in message
 
 
 def test_bad_range_value_names_the_yaml_key(tmp_path: Path) -> None:
@@ -114,7 +123,8 @@ def test_bad_range_value_names_the_yaml_key(tmp_path: Path) -> None:
         data["slots"][0]["channels"][2]["range"] = "4-25mA"
 
     message = error_of(tmp_path, edit)
-    assert "slot 1" in message and "field channels[2].range" in message
+    assert "slot 1" in message
+    assert "field channels[2].range" in message
 
 
 def test_unknown_key_and_slot_order(tmp_path: Path) -> None:
@@ -122,13 +132,15 @@ def test_unknown_key_and_slot_order(tmp_path: Path) -> None:
         data["slots"][2]["colour"] = "grey"
 
     message = error_of(tmp_path, extra)
-    assert "slot 3" in message and "field colour" in message
+    assert "slot 3" in message
+    assert "field colour" in message
 
     def order(data: dict) -> None:  # type: ignore[type-arg]
         data["slots"][2]["slot"] = 5
 
     message = error_of(tmp_path, order)
-    assert "slot 5" in message and "field slot" in message
+    assert "slot 5" in message
+    assert "field slot" in message
 
 
 def test_bare_yaml_off_means_off(tmp_path: Path) -> None:
@@ -139,7 +151,8 @@ def test_bare_yaml_off_means_off(tmp_path: Path) -> None:
         encoding="utf-8",
     )
     slot = load_station(path).slots[0]
-    assert isinstance(slot, AiSlotSpec) and slot.channels[0].signal == "off"
+    assert isinstance(slot, AiSlotSpec)
+    assert slot.channels[0].signal == "off"
 
 
 def test_missing_and_unparsable_files(tmp_path: Path) -> None:
