@@ -1,0 +1,436 @@
+"""Scenario files: what `hilrig run` sets up, does and checks. Reference: docs/scenarios.md.
+
+A scenario names the plant set-up (surface, conveyors, objects), the sensors, the
+station, controller overrides, faults on a schedule and the expectations. Loading one
+validates it with errors that name the file, the line and the field.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal, Self
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from fmu.variables import MAX_OBJECTS, SHAPES
+from rig.yaml_source import load_model
+
+PositiveS = Annotated[float, Field(gt=0.0)]
+NonNegative = Annotated[float, Field(ge=0.0)]
+Positive = Annotated[float, Field(gt=0.0)]
+Signal = Literal[
+    "lah1_leading",
+    "lah1_trailing",
+    "lah2_leading",
+    "lah2_trailing",
+    "lav_leading",
+    "lav_trailing",
+]
+Array = Literal["lah1", "lah2", "lav"]
+Node = Annotated[int, Field(ge=1, le=127)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+# ---------------------------------------------------------------- plant set-up
+
+
+class WalkStep(_Strict):
+    """From ``at_s`` on, the object walks at ``speed_m_s`` relative to its surface."""
+
+    at_s: NonNegative
+    speed_m_s: float
+
+
+class ObjectSpec(_Strict):
+    shape: Literal["box", "triangle", "broiler", "rod"] = "broiler"
+    length_m: Positive = 0.25
+    height_m: Positive = 0.20
+    mass_kg: NonNegative = 2.0
+    mu_s: NonNegative = 0.6
+    mu_k: NonNegative = 0.5
+    # exactly one of: the front's position at start, or the gap to the object before it
+    # in the list (rear of that one to the front of this one)
+    x0_m: float | None = None
+    gap_m: NonNegative | None = None
+    walk: tuple[WalkStep, ...] = ()
+
+    @model_validator(mode="after")
+    def _friction_and_place(self) -> Self:
+        if self.mu_k > self.mu_s:
+            raise ValueError(f"mu_k = {self.mu_k} exceeds mu_s = {self.mu_s}")
+        if (self.x0_m is None) == (self.gap_m is None):
+            raise ValueError("give exactly one of x0_m (front at start) and gap_m")
+        return self
+
+
+class ConveyorSpec(_Strict):
+    tau_s: PositiveS = 0.25
+    initial_speed_m_s: float = 0.0
+
+
+class PlatformSpec(_Strict):
+    """Example 2's spring platform, Table V by default."""
+
+    mass_kg: Positive = 2.1945
+    damping_N_s_m: NonNegative = 2.9317
+    spring_N_m: Positive = 267.0
+    x0_m: float = 0.0
+
+
+class SingulatorSpec(_Strict):
+    fingers: int = Field(default=4, ge=1)
+    reach_m: NonNegative = 0.06
+
+
+class PlantSpec(_Strict):
+    surface: Literal["c1", "platform"] = "c1"
+    c1: ConveyorSpec = ConveyorSpec()
+    c2: ConveyorSpec = ConveyorSpec()
+    platform: PlatformSpec = PlatformSpec()
+    singulator: SingulatorSpec = SingulatorSpec()
+    c1_end_m: float = 3.0
+    c2_entry_m: float = 3.2
+    objects: tuple[ObjectSpec, ...] = Field(default=(), max_length=MAX_OBJECTS)
+    # raw FMU parameters (docs/plant.md), applied last: for what the fields above lack
+    parameters: dict[str, float | int | bool] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _first_object_placed(self) -> Self:
+        if self.objects and self.objects[0].x0_m is None:
+            raise ValueError("the first object needs x0_m: there is nothing before it")
+        return self
+
+
+class ArraySpec(_Strict):
+    """Overrides of one line array's FMU parameters; unset fields keep the defaults."""
+
+    beams: int | None = Field(default=None, ge=1, le=4096)
+    pitch_m: Positive | None = None
+    x_m: float | None = None
+    height_m: float | None = None
+    scan_period_s: PositiveS | None = None
+    scan_phase_s: NonNegative | None = None
+
+
+class SensorsSpec(_Strict):
+    lah1: ArraySpec = ArraySpec()
+    lah2: ArraySpec = ArraySpec()
+    lav: ArraySpec = ArraySpec()
+
+
+# ---------------------------------------------------------------- faults
+
+
+class _Fault(_Strict):
+    at_s: NonNegative
+    # the fault is removed after this long; None: it stays to the end of the run
+    duration_s: PositiveS | None = None
+
+
+class WireBreakFault(_Fault):
+    kind: Literal["wire_break"]
+    signal: Signal
+
+
+class ShortToSupplyFault(_Fault):
+    kind: Literal["short_to_supply"]
+    signal: Signal
+
+
+class StuckSignalFault(_Fault):
+    kind: Literal["stuck_signal"]
+    signal: Signal
+    value: float | None = None  # None: stuck at the value it had
+
+
+class NoiseFault(_Fault):
+    kind: Literal["noise"]
+    signals: tuple[Signal, ...]
+    rms: Positive  # in the signal's unit (mA or V)
+
+
+class OffsetFault(_Fault):
+    kind: Literal["offset"]
+    signal: Signal
+    offset: float
+
+
+class DriftFault(_Fault):
+    kind: Literal["drift"]
+    signal: Signal
+    rate_per_s: float
+
+
+class IntermittentFault(_Fault):
+    kind: Literal["intermittent"]
+    signal: Signal
+    open_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
+    mean_period_s: PositiveS = 0.1
+
+
+class ModbusDelayFault(_Fault):
+    kind: Literal["modbus_delay"]
+    delay_s: PositiveS
+
+
+class ModbusDropFault(_Fault):
+    kind: Literal["modbus_drop"]
+    fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+
+
+class ModbusExceptionFault(_Fault):
+    kind: Literal["modbus_exception"]
+    code: int = Field(ge=1, le=11)
+
+
+class ModbusResetFault(_Fault):
+    kind: Literal["modbus_reset"]
+
+
+class GatewayRebootFault(_Fault):
+    kind: Literal["gateway_reboot"]
+    offline_s: PositiveS
+
+
+class FreezeInputsFault(_Fault):
+    kind: Literal["freeze_inputs"]
+
+
+class CanDropFault(_Fault):
+    kind: Literal["can_drop"]
+    rate: Annotated[float, Field(gt=0.0, le=1.0)]
+    can_ids: tuple[int, ...] | None = None
+
+
+class CanDelayFault(_Fault):
+    kind: Literal["can_delay"]
+    delay_s: PositiveS
+    can_ids: tuple[int, ...] | None = None
+
+
+class CanSilenceFault(_Fault):
+    kind: Literal["can_silence"]
+    node: Node
+
+
+class BusOffFault(_Fault):
+    kind: Literal["bus_off"]
+    off_s: PositiveS
+
+
+class DriveTripFault(_Fault):
+    kind: Literal["drive_trip"]
+    node: Node
+    cause: Literal["overcurrent", "following_error"] = "overcurrent"
+
+
+class DriveFrozenVelocityFault(_Fault):
+    kind: Literal["drive_frozen_velocity"]
+    node: Node
+
+
+class DriveHeartbeatStopFault(_Fault):
+    kind: Literal["drive_heartbeat_stop"]
+    node: Node
+
+
+class BeamStuckFault(_Fault):
+    kind: Literal["beam_stuck_blocked", "beam_stuck_made"]
+    array: Array
+    beam: int = Field(ge=1)
+
+
+class PlantInputFault(_Fault):
+    """Set plant inputs directly (e.g. an object's walking speed)."""
+
+    kind: Literal["plant_inputs"]
+    values: dict[str, float | int | bool]
+
+
+Fault = Annotated[
+    WireBreakFault
+    | ShortToSupplyFault
+    | StuckSignalFault
+    | NoiseFault
+    | OffsetFault
+    | DriftFault
+    | IntermittentFault
+    | ModbusDelayFault
+    | ModbusDropFault
+    | ModbusExceptionFault
+    | ModbusResetFault
+    | GatewayRebootFault
+    | FreezeInputsFault
+    | CanDropFault
+    | CanDelayFault
+    | CanSilenceFault
+    | BusOffFault
+    | DriveTripFault
+    | DriveFrozenVelocityFault
+    | DriveHeartbeatStopFault
+    | BeamStuckFault
+    | PlantInputFault,
+    Field(discriminator="kind"),
+]
+
+
+# ---------------------------------------------------------------- expectations
+
+
+class _Expect(_Strict):
+    why: str = ""  # the margin's reason, shown in the report
+
+
+class SlipDetected(_Expect):
+    kind: Literal["slip_detected"]
+    within_s: PositiveS
+    objects: tuple[int, ...] | None = None  # 1-based; None: every object that slipped
+
+
+class NoFalseSlipAlarm(_Expect):
+    kind: Literal["no_false_slip_alarm"]
+    # an alarm within this long after a true slip ends still counts as that slip's
+    hold_s: NonNegative = 0.5
+
+
+class TriggerError(_Expect):
+    kind: Literal["trigger_error"]
+    p95_m: Positive | None = None
+    max_m: Positive | None = None
+
+
+class CycleTime(_Expect):
+    kind: Literal["cycle_time"]
+    target_s: PositiveS
+    max_error_s: PositiveS
+
+
+class AllPresented(_Expect):
+    kind: Literal["all_presented"]
+    count: int = Field(ge=1)
+
+
+class SafeState(_Expect):
+    kind: Literal["safe_state"]
+    within_s: PositiveS  # after the first fault's start
+
+
+class Recovery(_Expect):
+    kind: Literal["recovery"]
+    within_s: PositiveS  # after the fault is removed
+
+
+class SensorFault(_Expect):
+    kind: Literal["sensor_fault"]
+    within_s: PositiveS
+
+
+class RealTime(_Expect):
+    kind: Literal["real_time"]
+    max_plant_lag_s: PositiveS = 0.005
+    max_poll_period_error_s: PositiveS = 0.020
+
+
+Expectation = Annotated[
+    SlipDetected
+    | NoFalseSlipAlarm
+    | TriggerError
+    | CycleTime
+    | AllPresented
+    | SafeState
+    | Recovery
+    | SensorFault
+    | RealTime,
+    Field(discriminator="kind"),
+]
+
+
+class Scenario(_Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    seed: int = 0
+    duration_s: PositiveS
+    plant: PlantSpec = PlantSpec()
+    sensors: SensorsSpec = SensorsSpec()
+    # a station YAML relative to the scenario file; None: emulators/stations/default.yaml
+    station: str | None = None
+    # merged into the controller config the rig derives from controller/config/plant.yaml
+    controller: dict[str, Any] = Field(default_factory=dict)
+    # plant inputs at t = 0 (conveyor commands come from the controller through the drives)
+    inputs: dict[str, float | int | bool] = Field(default_factory=dict)
+    faults: tuple[Fault, ...] = ()
+    expect: tuple[Expectation, ...] = ()
+
+    @model_validator(mode="after")
+    def _faults_inside_the_run(self) -> Self:
+        for index, fault in enumerate(self.faults):
+            if fault.at_s >= self.duration_s:
+                raise ValueError(
+                    f"faults[{index}] at_s = {fault.at_s} is not before duration_s = "
+                    f"{self.duration_s}"
+                )
+        return self
+
+
+def load_scenario(path: Path) -> Scenario:
+    """Read and validate a scenario file. Raises YamlValidationError (file:line: field)."""
+    return load_model(Scenario, Path(path))
+
+
+def plant_parameters(scenario: Scenario) -> dict[str, float | int | bool]:
+    """The FMU parameters for the scenario's plant and sensors (docs/plant.md)."""
+    plant = scenario.plant
+    params: dict[str, float | int | bool] = {
+        "surface": 0 if plant.surface == "c1" else 1,
+        "c1_tau_s": plant.c1.tau_s,
+        "c1_initial_speed_m_s": plant.c1.initial_speed_m_s,
+        "c2_tau_s": plant.c2.tau_s,
+        "c2_initial_speed_m_s": plant.c2.initial_speed_m_s,
+        "platform_mass_kg": plant.platform.mass_kg,
+        "platform_damping_N_s_m": plant.platform.damping_N_s_m,
+        "platform_spring_N_m": plant.platform.spring_N_m,
+        "platform_x0_m": plant.platform.x0_m,
+        "singulator_fingers": plant.singulator.fingers,
+        "singulator_reach_m": plant.singulator.reach_m,
+        "c1_end_m": plant.c1_end_m,
+        "c2_entry_m": plant.c2_entry_m,
+        "n_objects": len(plant.objects),
+    }
+    front_m = 0.0
+    previous_length_m = 0.0
+    for k, obj in enumerate(plant.objects, start=1):
+        if obj.x0_m is not None:
+            front_m = obj.x0_m
+        else:
+            assert obj.gap_m is not None
+            front_m = front_m - previous_length_m - obj.gap_m
+        previous_length_m = obj.length_m
+        params.update(
+            {
+                f"obj{k}_shape": SHAPES[obj.shape],
+                f"obj{k}_length_m": obj.length_m,
+                f"obj{k}_height_m": obj.height_m,
+                f"obj{k}_x0_m": front_m,
+                f"obj{k}_mass_kg": obj.mass_kg,
+                f"obj{k}_mu_s": obj.mu_s,
+                f"obj{k}_mu_k": obj.mu_k,
+            }
+        )
+    for array in ("lah1", "lah2", "lav"):
+        spec: ArraySpec = getattr(scenario.sensors, array)
+        for field, value in spec.model_dump(exclude_none=True).items():
+            params[f"{array}_{field}"] = value
+    params.update(plant.parameters)
+    return params
+
+
+def walk_schedule(scenario: Scenario) -> list[tuple[float, dict[str, float | int | bool]]]:
+    """(time, plant inputs) for every object's walking steps."""
+    events: list[tuple[float, dict[str, float | int | bool]]] = []
+    for k, obj in enumerate(scenario.plant.objects, start=1):
+        for step in obj.walk:
+            events.append((step.at_s, {f"obj{k}_walk_speed_m_s": step.speed_m_s}))
+    return sorted(events, key=lambda e: e[0])

@@ -1,0 +1,79 @@
+"""Scenario files: validation errors name the file, the line and the field."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from rig.scenario import load_scenario, plant_parameters, walk_schedule
+from rig.yaml_source import YamlValidationError
+
+GOOD = """\
+name: two_boxes
+duration_s: 5
+plant:
+  objects:
+    - {shape: box, length_m: 0.2, x0_m: 1.0, mu_s: 0.5, mu_k: 0.4}
+    - shape: broiler
+      gap_m: 0.1
+      walk: [{at_s: 1.0, speed_m_s: -0.05}]
+sensors:
+  lah1: {scan_period_s: 0.004}
+faults:
+  - {kind: wire_break, signal: lah1_leading, at_s: 2.0, duration_s: 1.0}
+expect:
+  - {kind: sensor_fault, within_s: 0.08}
+"""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "scenario.yaml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_good_scenario_maps_to_plant_parameters(tmp_path: Path) -> None:
+    scenario = load_scenario(_write(tmp_path, GOOD))
+    params = plant_parameters(scenario)
+    assert params["n_objects"] == 2
+    assert params["obj1_x0_m"] == 1.0
+    # the broiler (default length 0.25 m) starts 0.1 m behind the box's rear at 0.8 m
+    assert params["obj2_x0_m"] == pytest.approx(0.7)
+    assert params["obj2_shape"] == 2
+    assert params["lah1_scan_period_s"] == 0.004
+    assert walk_schedule(scenario) == [(1.0, {"obj2_walk_speed_m_s": -0.05})]
+
+
+@pytest.mark.parametrize(
+    ("edit", "line", "field"),
+    [
+        (("mu_s: 0.5, mu_k: 0.4", "mu_s: 0.3, mu_k: 0.4"), 5, "plant.objects[0]"),
+        (("signal: lah1_leading", "signal: lah9_leading"), 12, "faults[0].signal"),
+        (("kind: sensor_fault", "kind: sensor_faults"), 14, "expect[0]"),
+        (("scan_period_s: 0.004", "scan_period_s: -1"), 10, "sensors.lah1.scan_period_s"),
+        (("duration_s: 5", "duration_s: 5\nsurprise: 1"), 3, "surprise"),
+        (("gap_m: 0.1", "gap_m: 0.1\n      x0_m: 0.5"), 6, "plant.objects[1]"),
+    ],
+)
+def test_errors_name_file_line_and_field(
+    tmp_path: Path, edit: tuple[str, str], line: int, field: str
+) -> None:
+    path = _write(tmp_path, GOOD.replace(*edit))
+    with pytest.raises(YamlValidationError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert f"{path}:{line}: {field}" in message, message
+
+
+def test_fault_after_the_end_is_refused(tmp_path: Path) -> None:
+    path = _write(tmp_path, GOOD.replace("at_s: 2.0", "at_s: 7.0"))
+    with pytest.raises(YamlValidationError, match="not before duration_s"):
+        load_scenario(path)
+
+
+def test_yaml_syntax_error_names_the_line(tmp_path: Path) -> None:
+    path = _write(tmp_path, GOOD.replace("  lah1: {scan_period_s: 0.004}", "  lah1: {scan"))
+    with pytest.raises(YamlValidationError, match=rf"{path}:1\d: YAML syntax error"):
+        load_scenario(path)
