@@ -228,11 +228,16 @@ class SingulationConfig(_Frozen):
 
 
 class CanConfig(_Frozen):
-    """The CAN bus (python-can interface/channel) and the CiA 402 nodes (CiA 301 ids)."""
+    """The CAN bus (python-can interface/channel) and the CiA 402 nodes (CiA 301 ids).
+
+    ``options`` are extra keyword arguments for ``can.Bus`` (e.g. ``host`` and ``port``
+    for python-can's ``socketcand`` interface in the rig).
+    """
 
     interface: str = Field(min_length=1)
     channel: str = Field(min_length=1)
     bitrate: int | None = 500_000
+    options: dict[str, str | int | float] = Field(default_factory=dict)
     c1_node_id: int = Field(default=1, ge=1, le=127)
     c2_node_id: int = Field(default=2, ge=1, le=127)
     singulator_node_id: int = Field(default=3, ge=1, le=127)
@@ -348,7 +353,7 @@ def load_config(path: str | Path) -> ControllerConfig:
 
 ENDPOINT_FIELDS: dict[str, tuple[str, ...]] = {
     "gateway": ("host", "port"),
-    "can": ("interface", "channel", "bitrate"),
+    "can": ("interface", "channel", "bitrate", "options"),
 }
 """The fields that may differ between the rig and the plant (ARCHITECTURE.md)."""
 
@@ -370,6 +375,7 @@ def with_endpoints(
     can_interface: str,
     can_channel: str,
     can_bitrate: int | None = None,
+    can_options: dict[str, str | int | float] | None = None,
 ) -> ControllerConfig:
     """The same config pointed at other endpoints (e.g. the rig: 127.0.0.1, socketcand).
 
@@ -380,7 +386,12 @@ def with_endpoints(
     """
     data = config.model_dump(mode="json")
     data["gateway"].update(host=gateway_host, port=gateway_port)
-    data["can"].update(interface=can_interface, channel=can_channel, bitrate=can_bitrate)
+    data["can"].update(
+        interface=can_interface,
+        channel=can_channel,
+        bitrate=can_bitrate,
+        options=dict(can_options or {}),
+    )
     try:
         return ControllerConfig.model_validate(data)
     except ValidationError as exc:

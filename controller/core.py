@@ -30,7 +30,7 @@ from typing import Any
 from controller.config import ControllerConfig, SlipEstimator, TriggerMode
 from controller.errors import ScalingError
 from controller.profile import LavColumn, lav_column, object_length_m, reconstruct_profile
-from controller.safety import Mode, SafetySupervisor
+from controller.safety import Mode, SafeCause, SafetySupervisor
 from controller.singulation import (
     FrontEdgeEstimator,
     TriggerPlan,
@@ -93,7 +93,9 @@ class Commands:
         output_word: value for the output register (0x0800).
         trigger: when to send the singulator's next set-point, if due before next poll.
         safe_state: the line is in the safe state.
-        reset_drive_faults: recovery: send a fault reset to faulted drives.
+        reset_drive_faults: send a fault reset (bit 7) and re-enable: on recovery, and
+            every ``safety.recovery_healthy_polls`` polls while a drive fault is the
+            only cause (it cannot clear without one).
         events: records for the event log.
     """
 
@@ -173,6 +175,7 @@ class ControllerCore:
     _lav_speeds: list[float] = field(default_factory=list, repr=False)
     _lav_occupied: bool = field(default=False, repr=False)
     triggers: int = 0
+    _fault_reset_countdown: int = field(default=0, repr=False)
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -222,6 +225,17 @@ class ControllerCore:
         events.extend(status.events)
         if status.recovered:
             self._reset_tracking()
+        reset_faults = status.recovered
+        if status.mode is Mode.SAFE and status.causes == {SafeCause.DRIVE_FAULT}:
+            # Only a drive fault keeps the line down: try a fault reset now and then
+            # (it cannot clear by itself), at the recovery pace.
+            self._fault_reset_countdown -= 1
+            if self._fault_reset_countdown <= 0:
+                self._fault_reset_countdown = cfg.safety.recovery_healthy_polls
+                reset_faults = True
+                events.append({"event": "drive_fault_reset", "at_s": now})
+        else:
+            self._fault_reset_countdown = cfg.safety.recovery_healthy_polls
         slip_alarm = False
         trigger: TriggerPlan | None = None
         c1_speed = 0.0
@@ -260,7 +274,7 @@ class ControllerCore:
             output_word=word,
             trigger=trigger,
             safe_state=status.mode is Mode.SAFE,
-            reset_drive_faults=status.recovered,
+            reset_drive_faults=reset_faults,
             events=tuple(events),
         )
 

@@ -71,6 +71,7 @@ can:
   interface: socketcan
   channel: can0
   bitrate: 500000
+  options: {}              # extra can.Bus arguments (socketcand: host, port)
   c1_node_id: 1
   c2_node_id: 2
   singulator_node_id: 3

@@ -1,0 +1,388 @@
+"""CiA 402 drives over CANopen: the one adapter around python-can and canopen.
+
+Nodes (ARCHITECTURE.md): C1 and C2 conveyor drives in profile velocity mode (3), the
+singulator drum in profile position mode (1).  Units on the wire: velocity mm/s INT32
+(0x60FF target, 0x606C actual), position um INT32 (0x6064 actual); the singulator's
+target position 0x607A is in its own position units (one finger pitch =
+``singulation.finger_pitch_counts``).
+
+PDO mapping the controller expects (and, with ``can.configure_pdos``, writes into the
+drives by SDO at start-up, CiA 301 procedure: disable, map, enable):
+
+=========  ========  =================================================  ==============
+drive      PDO       mapped objects                                     transmission
+=========  ========  =================================================  ==============
+C1, C2     RPDO1     0x6040 controlword (16), 0x60FF target velocity    255, on request
+           TPDO1     0x6041 statusword (16), 0x606C velocity actual     255, event timer
+           TPDO2     0x6064 position actual (32)                        255, event timer
+drum       RPDO1     0x6040 controlword (16), 0x607A target position    255, on request
+           TPDO1     0x6041 statusword (16), 0x6064 position actual     255, event timer
+=========  ========  =================================================  ==============
+
+The object dictionary is built here in code (no EDS file to keep in step): it is the
+single declaration of that mapping.  The TPDOs carry an event timer because
+BaseNode402 otherwise falls back to SDO or times out (HARDWARE.md pitfalls).
+
+The trigger (singulator): one new set-point of one finger pitch, i.e. target position
++= pitch and controlword 0x001F (enable operation + bit 4 new set-point); bit 4 drops
+back to 0x000F with the next frame so that every trigger is a rising edge.
+
+Library seams: canopen's BaseNode402 state changes block (polling loops with their own
+``time.monotonic`` timeouts); they are only used at start-up and recovery, never inside
+the poll loop.  Heartbeats and EMCYs are taken from our own subscriptions, stamped with
+the runtime's injected clock, because canopen stamps them with the CAN frame's clock.
+"""
+
+from __future__ import annotations
+
+import enum
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import can
+import canopen
+from canopen.objectdictionary import ObjectDictionary, ODRecord, ODVariable, datatypes
+from canopen.profiles.p402 import BaseNode402
+from canopen.sdo.exceptions import SdoError
+
+from controller.config import CanConfig, SingulationConfig
+from controller.core import DriveActuals
+from controller.errors import DriveError
+
+CW_ENABLE_OPERATION = 0x000F
+CW_NEW_SET_POINT = 0x0010
+SW_STATE_MASK = 0x004F
+SW_FAULT = 0x0008
+MODE_PROFILE_POSITION = 1
+MODE_PROFILE_VELOCITY = 3
+
+
+class DriveRole(enum.StrEnum):
+    """Which drive a node is."""
+
+    C1 = "c1"
+    C2 = "c2"
+    SINGULATOR = "singulator"
+
+
+def _var(
+    name: str, index: int, subindex: int, data_type: int, default: int, *, access: str = "rw"
+) -> ODVariable:
+    var = ODVariable(name, index, subindex)
+    var.data_type = data_type
+    var.default = default
+    var.value = default
+    var.access_type = access
+    var.pdo_mappable = True
+    return var
+
+
+def _pdo_records(
+    od: ObjectDictionary,
+    *,
+    com_index: int,
+    map_index: int,
+    cob_id: int,
+    event_timer_ms: int,
+    mapped: list[tuple[int, int, int]],
+) -> None:
+    com = ODRecord(f"PDO communication 0x{com_index:04X}", com_index)
+    com.add_member(_var("Highest sub-index", com_index, 0, datatypes.UNSIGNED8, 5, access="ro"))
+    com.add_member(_var("COB-ID", com_index, 1, datatypes.UNSIGNED32, cob_id))
+    com.add_member(_var("Transmission type", com_index, 2, datatypes.UNSIGNED8, 255))
+    com.add_member(_var("Inhibit time", com_index, 3, datatypes.UNSIGNED16, 0))
+    com.add_member(_var("Event timer", com_index, 5, datatypes.UNSIGNED16, event_timer_ms))
+    od.add_object(com)
+    mapping = ODRecord(f"PDO mapping 0x{map_index:04X}", map_index)
+    mapping.add_member(
+        _var("Number of entries", map_index, 0, datatypes.UNSIGNED8, len(mapped), access="rw")
+    )
+    for sub in range(1, 9):
+        value = 0
+        if sub <= len(mapped):
+            index, subindex, bits = mapped[sub - 1]
+            value = index << 16 | subindex << 8 | bits
+        mapping.add_member(
+            _var(f"Mapping entry {sub}", map_index, sub, datatypes.UNSIGNED32, value)
+        )
+    od.add_object(mapping)
+
+
+def build_object_dictionary(
+    *, role: DriveRole, node_id: int, event_timer_ms: int
+) -> ObjectDictionary:
+    """The object dictionary the controller assumes for one drive (mapping as above)."""
+    od = ObjectDictionary()  # type: ignore[no-untyped-call]
+    od.node_id = node_id
+    for name, index, dtype, default in (
+        ("Producer heartbeat time", 0x1017, datatypes.UNSIGNED16, 0),
+        ("Controlword", 0x6040, datatypes.UNSIGNED16, 0),
+        ("Statusword", 0x6041, datatypes.UNSIGNED16, 0),
+        ("Modes of operation", 0x6060, datatypes.INTEGER8, 0),
+        ("Modes of operation display", 0x6061, datatypes.INTEGER8, 0),
+        ("Position actual value", 0x6064, datatypes.INTEGER32, 0),
+        ("Velocity actual value", 0x606C, datatypes.INTEGER32, 0),
+        ("Target position", 0x607A, datatypes.INTEGER32, 0),
+        ("Profile acceleration", 0x6083, datatypes.UNSIGNED32, 0),
+        ("Profile deceleration", 0x6084, datatypes.UNSIGNED32, 0),
+        ("Target velocity", 0x60FF, datatypes.INTEGER32, 0),
+        ("Error code", 0x603F, datatypes.UNSIGNED16, 0),
+    ):
+        od.add_object(_var(name, index, 0, dtype, default))
+    target = (0x60FF, 0, 32) if role is not DriveRole.SINGULATOR else (0x607A, 0, 32)
+    _pdo_records(
+        od,
+        com_index=0x1400,
+        map_index=0x1600,
+        cob_id=0x200 + node_id,
+        event_timer_ms=0,
+        mapped=[(0x6040, 0, 16), target],
+    )
+    if role is DriveRole.SINGULATOR:
+        _pdo_records(
+            od,
+            com_index=0x1800,
+            map_index=0x1A00,
+            cob_id=0x180 + node_id,
+            event_timer_ms=event_timer_ms,
+            mapped=[(0x6041, 0, 16), (0x6064, 0, 32)],
+        )
+    else:
+        _pdo_records(
+            od,
+            com_index=0x1800,
+            map_index=0x1A00,
+            cob_id=0x180 + node_id,
+            event_timer_ms=event_timer_ms,
+            mapped=[(0x6041, 0, 16), (0x606C, 0, 32)],
+        )
+        _pdo_records(
+            od,
+            com_index=0x1801,
+            map_index=0x1A01,
+            cob_id=0x280 + node_id,
+            event_timer_ms=event_timer_ms,
+            mapped=[(0x6064, 0, 32)],
+        )
+    return od
+
+
+@dataclass(kw_only=True)
+class _DriveState:
+    role: DriveRole
+    node: BaseNode402
+    last_heartbeat_at_s: float | None = None
+    emcy_active: list[str] = field(default_factory=list)
+    target: int = 0
+    set_point_high: bool = False
+
+
+class DriveBus:
+    """The CAN side of the controller: one BaseNode402 master per drive.
+
+    Args:
+        config: the ``can`` section.
+        singulation: for the finger pitch (position units).
+        clock: the runtime's monotonic clock (s); used to stamp heartbeats and EMCYs.
+
+    All methods raise :class:`~controller.errors.DriveError` on bus or drive errors.
+    """
+
+    def __init__(
+        self, *, config: CanConfig, singulation: SingulationConfig, clock: Callable[[], float]
+    ) -> None:
+        self._config = config
+        self._pitch = singulation.finger_pitch_counts
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._network: canopen.Network | None = None
+        self._drives: dict[DriveRole, _DriveState] = {}
+
+    # -- life cycle -----------------------------------------------------------------
+
+    def open(self) -> None:
+        """Connect to the bus and create the node masters (no traffic yet)."""
+        cfg = self._config
+        kwargs: dict[str, Any] = dict(cfg.options)
+        if cfg.bitrate is not None:
+            kwargs["bitrate"] = cfg.bitrate
+        network = canopen.Network()
+        try:
+            network.connect(interface=cfg.interface, channel=cfg.channel, **kwargs)
+        except (can.CanError, OSError, ValueError, TypeError) as exc:
+            raise DriveError(f"cannot open CAN {cfg.interface}:{cfg.channel}: {exc}") from exc
+        self._network = network
+        for role, node_id in (
+            (DriveRole.C1, cfg.c1_node_id),
+            (DriveRole.C2, cfg.c2_node_id),
+            (DriveRole.SINGULATOR, cfg.singulator_node_id),
+        ):
+            od = build_object_dictionary(
+                role=role, node_id=node_id, event_timer_ms=cfg.tpdo_event_timer_ms
+            )
+            node = BaseNode402(node_id, od)  # type: ignore[no-untyped-call]
+            network.add_node(node)
+            node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout_s
+            node.tpdo.read(from_od=True)  # type: ignore[no-untyped-call]
+            node.rpdo.read(from_od=True)  # type: ignore[no-untyped-call]
+            state = _DriveState(role=role, node=node)
+            self._drives[role] = state
+            network.subscribe(0x700 + node_id, self._heartbeat_callback(state))
+            node.emcy.add_callback(self._emcy_callback(state))
+
+    def _heartbeat_callback(self, state: _DriveState) -> Callable[[int, bytearray, float], None]:
+        def on_heartbeat(can_id: int, data: bytearray, timestamp: float) -> None:
+            del can_id, data, timestamp
+            with self._lock:
+                state.last_heartbeat_at_s = self._clock()
+
+        return on_heartbeat
+
+    def _emcy_callback(self, state: _DriveState) -> Callable[[Any], None]:
+        def on_emcy(entry: Any) -> None:
+            with self._lock:
+                if entry.code == 0:
+                    state.emcy_active.clear()
+                else:
+                    state.emcy_active.append(f"EMCY 0x{entry.code:04X} reg 0x{entry.register:02X}")
+
+        return on_emcy
+
+    def start(self) -> None:
+        """Configure and enable every drive (blocking, start-up only).
+
+        NMT pre-operational, heartbeat producer time, PDO mapping (if configured), mode
+        of operation and profile deceleration by SDO; NMT operational; then the CiA 402
+        state machine to OPERATION ENABLED.
+        """
+        cfg = self._config
+        decel_mm_s2 = round(cfg.safe_stop_decel_m_s2 * 1000)
+        for role, state in self._drives.items():
+            node = state.node
+            try:
+                node.nmt.state = "PRE-OPERATIONAL"
+                node.sdo[0x1017].raw = cfg.heartbeat_producer_ms
+                if cfg.configure_pdos:
+                    node.tpdo.save()  # type: ignore[no-untyped-call]
+                    node.rpdo.save()  # type: ignore[no-untyped-call]
+                mode = (
+                    MODE_PROFILE_POSITION if role is DriveRole.SINGULATOR else MODE_PROFILE_VELOCITY
+                )
+                node.sdo[0x6060].raw = mode
+                node.sdo[0x6084].raw = decel_mm_s2
+                node.sdo[0x6083].raw = decel_mm_s2
+                if role is DriveRole.SINGULATOR:
+                    state.target = int(node.sdo[0x6064].raw)
+                    node.rpdo[1]["Target position"].raw = state.target
+                else:
+                    node.rpdo[1]["Target velocity"].raw = 0
+                node.nmt.state = "OPERATIONAL"
+                node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
+                # BaseNode402 reads the state from the last TPDO: wait for the first one
+                # so it does not start from the all-zero default ("not ready").
+                if node.tpdo[1].wait_for_reception(timeout=cfg.enable_timeout_s) is None:
+                    raise DriveError(f"{role.value} (node {node.id}): no TPDO1 received")
+                node.state = "OPERATION ENABLED"
+            except (SdoError, RuntimeError, ValueError, can.CanError) as exc:
+                raise DriveError(f"{role.value} (node {node.id}): enable failed: {exc}") from exc
+            with self._lock:
+                if state.last_heartbeat_at_s is None:
+                    state.last_heartbeat_at_s = self._clock()
+
+    def close(self) -> None:
+        """Disconnect from the bus (stops python-can's notifier thread)."""
+        if self._network is not None:
+            network, self._network = self._network, None
+            try:
+                network.disconnect()
+            except (can.CanError, OSError) as exc:
+                raise DriveError(f"CAN disconnect failed: {exc}") from exc
+
+    # -- poll loop ------------------------------------------------------------------
+
+    def _transmit(self, state: _DriveState) -> None:
+        try:
+            state.node.rpdo[1].transmit()
+        except (can.CanError, OSError) as exc:
+            raise DriveError(f"{state.role.value}: RPDO1 transmit failed: {exc}") from exc
+
+    def command_speeds(self, *, c1_speed_m_s: float, c2_speed_m_s: float) -> None:
+        """Send the conveyors' target velocities (m/s -> mm/s INT32) and keep the drum frame.
+
+        Also drops the singulator's new-set-point bit after a trigger.
+        """
+        for role, speed in ((DriveRole.C1, c1_speed_m_s), (DriveRole.C2, c2_speed_m_s)):
+            state = self._drives[role]
+            rpdo = state.node.rpdo[1]
+            rpdo["Controlword"].raw = CW_ENABLE_OPERATION
+            rpdo["Target velocity"].raw = round(speed * 1000.0)
+            self._transmit(state)
+        drum = self._drives[DriveRole.SINGULATOR]
+        if drum.set_point_high:
+            drum.node.rpdo[1]["Controlword"].raw = CW_ENABLE_OPERATION
+            drum.set_point_high = False
+            self._transmit(drum)
+
+    def trigger(self) -> None:
+        """One finger pitch: target position += pitch with a rising new-set-point bit."""
+        drum = self._drives[DriveRole.SINGULATOR]
+        rpdo = drum.node.rpdo[1]
+        if drum.set_point_high:
+            rpdo["Controlword"].raw = CW_ENABLE_OPERATION
+            self._transmit(drum)
+        drum.target += self._pitch
+        rpdo["Target position"].raw = drum.target
+        rpdo["Controlword"].raw = CW_ENABLE_OPERATION | CW_NEW_SET_POINT
+        self._transmit(drum)
+        drum.set_point_high = True
+
+    def actuals(self, role: DriveRole, *, now_s: float) -> DriveActuals:
+        """Latest actual values of one drive from its TPDOs (SI units)."""
+        state = self._drives[role]
+        values = state.node.tpdo_values
+        statusword = int(values.get(0x6041, 0))
+        with self._lock:
+            heartbeat_at = state.last_heartbeat_at_s
+            emcy = list(state.emcy_active)
+        fault: str | None = None
+        if statusword & SW_STATE_MASK in (SW_FAULT, 0x000F):
+            fault = f"statusword 0x{statusword:04X} (FAULT)"
+        elif emcy:
+            fault = ", ".join(emcy)
+        heartbeat_ok = heartbeat_at is not None and (
+            now_s - heartbeat_at <= self._config.heartbeat_timeout_s
+        )
+        velocity = 0.0 if role is DriveRole.SINGULATOR else values.get(0x606C, 0) / 1000.0
+        return DriveActuals(
+            velocity_m_s=velocity,
+            position_m=values.get(0x6064, 0) / 1e6,
+            fault=fault,
+            heartbeat_ok=heartbeat_ok,
+        )
+
+    def reset_faults(self) -> None:
+        """Fault reset (controlword bit 7 rising) and re-enable every drive.
+
+        Blocking (BaseNode402 state changes), used only from the safe state.  canopen's
+        ``reset_from_fault`` first waits its whole timeout for the fault to clear before
+        it sends the rising edge (its own FIXME), so the edge 0x0000 -> 0x0080 is sent
+        here and BaseNode402 only does the state machine afterwards.
+        """
+        for state in self._drives.values():
+            with self._lock:
+                state.emcy_active.clear()
+            node = state.node
+            try:
+                if state.role is DriveRole.SINGULATOR:
+                    node.rpdo[1]["Target position"].raw = state.target
+                else:
+                    node.rpdo[1]["Target velocity"].raw = 0
+                if node.is_faulted():  # type: ignore[no-untyped-call]
+                    node.controlword = 0x0000
+                    node.controlword = 0x0080
+                    node.tpdo[1].wait_for_reception(timeout=self._config.sdo_timeout_s)
+                node.state = "OPERATION ENABLED"
+            except (SdoError, RuntimeError, ValueError, can.CanError) as exc:
+                raise DriveError(f"{state.role.value}: fault reset failed: {exc}") from exc

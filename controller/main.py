@@ -1,0 +1,105 @@
+"""``singulator-controller --config FILE [--check-config]``: the production controller.
+
+Exit codes: 0 clean stop (SIGTERM/SIGINT) or valid config with ``--check-config``;
+2 invalid config or arguments; 3 the controller could not start (e.g. CAN interface
+missing).  SIGUSR1 acknowledges the safe state (operator reset) when
+``safety.auto_recover`` is off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Sequence
+from types import FrameType
+
+from controller.config import ControllerConfig, load_config
+from controller.drives import DriveBus
+from controller.errors import ConfigError, ControllerError
+from controller.eventlog import EventLog
+from controller.modbus_io import GatewayClient
+from controller.runtime import ControllerRuntime, MonotonicClock
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line."""
+    parser = argparse.ArgumentParser(
+        prog="singulator-controller",
+        description="Production controller: line-array sensing, slip detection, singulation.",
+    )
+    parser.add_argument("--config", required=True, help="controller YAML config")
+    parser.add_argument(
+        "--check-config", action="store_true", help="validate the config, print a summary and exit"
+    )
+    parser.add_argument(
+        "--max-cycles",
+        type=int,
+        default=None,
+        help="stop after this many polls (commissioning, tests)",
+    )
+    return parser
+
+
+def _summary(config: ControllerConfig) -> str:
+    return (
+        f"config OK: gateway {config.gateway.host}:{config.gateway.port} unit "
+        f"{config.gateway.unit_id}, poll {config.gateway.poll_period_s * 1000:.0f} ms; "
+        f"CAN {config.can.interface}:{config.can.channel} nodes C1={config.can.c1_node_id} "
+        f"C2={config.can.c2_node_id} drum={config.can.singulator_node_id}; "
+        f"slip estimator {config.slip.estimator.value}; trigger "
+        f"{config.singulation.trigger_mode.value}"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        config = load_config(args.config)
+    except ConfigError as exc:
+        print(f"singulator-controller: {exc}", file=sys.stderr)
+        return 2
+    if args.check_config:
+        print(_summary(config))
+        return 0
+    clock = MonotonicClock()
+    try:
+        log = EventLog(path=config.log.path)
+    except ControllerError as exc:
+        print(f"singulator-controller: {exc}", file=sys.stderr)
+        return 3
+    gateway = GatewayClient(gateway=config.gateway, station=config.station)
+    drives = DriveBus(config=config.can, singulation=config.singulation, clock=clock.now)
+    try:
+        drives.open()
+    except ControllerError as exc:
+        log.write({"event": "start_failed", "at_s": clock.now(), "error": str(exc)})
+        log.close()
+        gateway.close()
+        print(f"singulator-controller: {exc}", file=sys.stderr)
+        return 3
+    runtime = ControllerRuntime(config=config, clock=clock, gateway=gateway, drives=drives, log=log)
+
+    def on_stop(signum: int, frame: FrameType | None) -> None:
+        del frame
+        log.write({"event": "signal", "at_s": clock.now(), "signal": signal.Signals(signum).name})
+        runtime.stop.set()
+
+    def on_acknowledge(signum: int, frame: FrameType | None) -> None:
+        del signum, frame
+        log.write({"event": "operator_acknowledge", "at_s": clock.now()})
+        runtime.core.safety.acknowledge()
+
+    signal.signal(signal.SIGTERM, on_stop)
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGUSR1, on_acknowledge)
+    try:
+        runtime.run(max_cycles=args.max_cycles)
+    finally:
+        log.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

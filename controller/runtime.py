@@ -1,0 +1,334 @@
+"""The runtime shell: a fixed-period loop on an injected clock around the pure core.
+
+- :class:`Clock` is the only way time enters the controller; :class:`MonotonicClock`
+  (``time.monotonic``, called in exactly one place) is the production clock, tests use
+  a manual one.
+- :class:`FixedPeriodLoop` calls a body every ``period_s`` on absolute deadlines
+  (k * period from the start, no drift).  A cycle that starts more than one period late
+  is an overrun: the missed slots are counted and skipped, never caught up in a burst.
+- :class:`ControllerRuntime` does, per poll: read the gateway's input image, take the
+  drives' actual values, run :class:`~controller.core.ControllerCore`, send the speeds,
+  write the output word, and, if the core scheduled a trigger before the next poll,
+  sleep until that instant and send the singulator's set-point.
+
+Start-up: if the drives cannot be enabled the controller does not exit; it runs in the
+safe state (cause drive-fault/heartbeat-loss), keeps polling the gateway and retries
+the drives every ``DRIVE_RETRY_S``.  Shutdown (SIGTERM/SIGINT set the stop event):
+conveyors commanded to 0, outputs written 0, connections closed.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+from controller.config import ControllerConfig
+from controller.core import Commands, ControllerCore, DriveActuals, PollInputs
+from controller.drives import DriveRole
+from controller.errors import ControllerError, DriveError, GatewayError, GatewayUnavailableError
+from controller.eventlog import EventLog
+
+DRIVE_RETRY_S = 5.0
+"""Seconds between attempts to enable drives that failed to start."""
+
+
+class Clock(Protocol):
+    """Monotonic time source (s) with an interruptible sleep."""
+
+    def now(self) -> float:
+        """The current instant (s)."""
+        ...
+
+    def sleep_until(self, at_s: float, stop: threading.Event) -> bool:
+        """Sleep until ``at_s``; return False if ``stop`` was set first."""
+        ...
+
+
+class MonotonicClock:
+    """Production clock: ``time.monotonic`` (the single clock read of the process)."""
+
+    def now(self) -> float:
+        """``time.monotonic()`` in seconds."""
+        return time.monotonic()
+
+    def sleep_until(self, at_s: float, stop: threading.Event) -> bool:
+        """Wait on ``stop`` until ``at_s`` (returns early, False, when stopped)."""
+        while True:
+            remaining = at_s - self.now()
+            if remaining <= 0.0:
+                return not stop.is_set()
+            if stop.wait(remaining):
+                return False
+
+
+@dataclass
+class LoopStats:
+    """Counters of the fixed-period loop.
+
+    Attributes:
+        cycles: bodies run.
+        overruns: poll slots missed (a cycle started > 1 period late).
+        consecutive_overruns: cycles in a row that started late.
+        max_lateness_s: the latest a cycle started after its deadline (s).
+    """
+
+    cycles: int = 0
+    overruns: int = 0
+    consecutive_overruns: int = 0
+    max_lateness_s: float = 0.0
+
+
+class FixedPeriodLoop:
+    """Calls ``body(now_s, next_deadline_s)`` every ``period_s`` on absolute deadlines.
+
+    Raises:
+        ControllerError: ``period_s`` <= 0.
+    """
+
+    def __init__(self, *, period_s: float, clock: Clock) -> None:
+        if period_s <= 0.0:
+            raise ControllerError(f"period must be > 0 s, got {period_s}")
+        self.period_s = period_s
+        self.clock = clock
+        self.stats = LoopStats()
+
+    def run(
+        self,
+        body: Callable[[float, float], None],
+        *,
+        stop: threading.Event,
+        max_cycles: int | None = None,
+    ) -> LoopStats:
+        """Run until ``stop`` is set (or ``max_cycles`` bodies ran)."""
+        deadline = self.clock.now()
+        stats = self.stats
+        while not stop.is_set() and (max_cycles is None or stats.cycles < max_cycles):
+            if not self.clock.sleep_until(deadline, stop):
+                break
+            now = self.clock.now()
+            lateness = now - deadline
+            stats.max_lateness_s = max(stats.max_lateness_s, lateness)
+            if lateness > self.period_s:
+                missed = int(lateness // self.period_s)
+                stats.overruns += missed
+                stats.consecutive_overruns += 1
+                deadline += missed * self.period_s
+            else:
+                stats.consecutive_overruns = 0
+            next_deadline = deadline + self.period_s
+            body(now, next_deadline)
+            stats.cycles += 1
+            deadline = next_deadline
+        return stats
+
+
+class GatewayPort(Protocol):
+    """What the runtime needs from the gateway adapter (controller.modbus_io)."""
+
+    def read_inputs(self, *, now_s: float) -> list[int]:
+        """The packed input image."""
+        ...
+
+    def write_outputs(self, *, now_s: float, word: int) -> None:
+        """Write the output word."""
+        ...
+
+    def close(self) -> None:
+        """Close the connection."""
+        ...
+
+
+class DrivesPort(Protocol):
+    """What the runtime needs from the drive adapter (controller.drives)."""
+
+    def start(self) -> None:
+        """Configure and enable the drives."""
+        ...
+
+    def command_speeds(self, *, c1_speed_m_s: float, c2_speed_m_s: float) -> None:
+        """Send the conveyor target velocities."""
+        ...
+
+    def trigger(self) -> None:
+        """Send one singulator set-point."""
+        ...
+
+    def actuals(self, role: DriveRole, *, now_s: float) -> DriveActuals:
+        """Latest actual values of one drive."""
+        ...
+
+    def reset_faults(self) -> None:
+        """Fault reset and re-enable."""
+        ...
+
+    def close(self) -> None:
+        """Disconnect."""
+        ...
+
+
+class ControllerRuntime:
+    """The production controller process minus argument parsing (see module docstring)."""
+
+    def __init__(
+        self,
+        *,
+        config: ControllerConfig,
+        clock: Clock,
+        gateway: GatewayPort,
+        drives: DrivesPort,
+        log: EventLog,
+    ) -> None:
+        self.config = config
+        self.clock = clock
+        self.gateway = gateway
+        self.drives = drives
+        self.log = log
+        self.core = ControllerCore(config=config)
+        self.loop = FixedPeriodLoop(period_s=config.gateway.poll_period_s, clock=clock)
+        self.stop = threading.Event()
+        self._drives_ok = False
+        self._next_drive_attempt_s = float("-inf")
+        self.last_commands: Commands | None = None
+
+    def _start_drives(self, now_s: float) -> None:
+        if self._drives_ok or now_s < self._next_drive_attempt_s:
+            return
+        try:
+            self.drives.start()
+        except DriveError as exc:
+            self._next_drive_attempt_s = now_s + DRIVE_RETRY_S
+            self.log.write(
+                {
+                    "event": "drives_start_failed",
+                    "at_s": now_s,
+                    "error": str(exc),
+                    "retry_in_s": DRIVE_RETRY_S,
+                }
+            )
+            return
+        self._drives_ok = True
+        self.log.write({"event": "drives_enabled", "at_s": self.clock.now()})
+
+    def _actuals(self, now_s: float) -> dict[DriveRole, DriveActuals | None]:
+        out: dict[DriveRole, DriveActuals | None] = {}
+        for role in DriveRole:
+            if not self._drives_ok:
+                out[role] = None
+                continue
+            try:
+                out[role] = self.drives.actuals(role, now_s=now_s)
+            except DriveError as exc:
+                self.log.write(
+                    {"event": "drive_error", "at_s": now_s, "drive": role.value, "error": str(exc)}
+                )
+                out[role] = None
+        return out
+
+    def poll(self, now_s: float, next_poll_at_s: float) -> None:
+        """One cycle (the loop body)."""
+        self._start_drives(now_s)
+        image: list[int] | None = None
+        gateway_error: str | None = None
+        try:
+            image = self.gateway.read_inputs(now_s=now_s)
+        except GatewayUnavailableError as exc:
+            gateway_error = str(exc)
+        except GatewayError as exc:
+            gateway_error = str(exc)
+            self.log.write({"event": "gateway_error", "at_s": now_s, "error": gateway_error})
+        actuals = self._actuals(now_s)
+        commands = self.core.step(
+            PollInputs(
+                now_s=now_s,
+                next_poll_at_s=next_poll_at_s,
+                image=image,
+                gateway_error=gateway_error,
+                c1=actuals[DriveRole.C1],
+                c2=actuals[DriveRole.C2],
+                singulator=actuals[DriveRole.SINGULATOR],
+                consecutive_overruns=self.loop.stats.consecutive_overruns,
+            )
+        )
+        self.last_commands = commands
+        for event in commands.events:
+            self.log.write(event)
+        if self._drives_ok:
+            try:
+                if commands.reset_drive_faults:
+                    self.drives.reset_faults()
+                self.drives.command_speeds(
+                    c1_speed_m_s=commands.c1_speed_m_s, c2_speed_m_s=commands.c2_speed_m_s
+                )
+            except DriveError as exc:
+                self.log.write({"event": "drive_error", "at_s": now_s, "error": str(exc)})
+        if image is not None:
+            try:
+                self.gateway.write_outputs(now_s=now_s, word=commands.output_word)
+            except GatewayError as exc:
+                self.log.write({"event": "gateway_error", "at_s": now_s, "error": str(exc)})
+        if commands.trigger is not None and self._drives_ok:
+            if not self.clock.sleep_until(commands.trigger.fire_at_s, self.stop):
+                return
+            try:
+                self.drives.trigger()
+            except DriveError as exc:
+                self.log.write({"event": "drive_error", "at_s": now_s, "error": str(exc)})
+                return
+            sent_at = self.clock.now()
+            self.core.note_trigger_sent(at_s=sent_at)
+            self.log.write(
+                {
+                    "event": "trigger_sent",
+                    "at_s": sent_at,
+                    "planned_at_s": commands.trigger.fire_at_s,
+                    "late_s": sent_at - commands.trigger.fire_at_s,
+                }
+            )
+
+    def run(self, *, max_cycles: int | None = None) -> LoopStats:
+        """Run the loop until :attr:`stop` is set; then shut down safely."""
+        self.log.write(
+            {
+                "event": "controller_started",
+                "at_s": self.clock.now(),
+                "gateway": f"{self.config.gateway.host}:{self.config.gateway.port}",
+                "can": f"{self.config.can.interface}:{self.config.can.channel}",
+            }
+        )
+        try:
+            stats = self.loop.run(self.poll, stop=self.stop, max_cycles=max_cycles)
+        finally:
+            self.shutdown()
+        return stats
+
+    def shutdown(self) -> None:
+        """Conveyors to 0, outputs to 0, close everything (idempotent, never raises)."""
+        now = self.clock.now()
+        if self._drives_ok:
+            try:
+                self.drives.command_speeds(c1_speed_m_s=0.0, c2_speed_m_s=0.0)
+            except DriveError as exc:
+                self.log.write({"event": "drive_error", "at_s": now, "error": str(exc)})
+        try:
+            self.gateway.write_outputs(now_s=now, word=0)
+        except GatewayError as exc:
+            self.log.write({"event": "gateway_error", "at_s": now, "error": str(exc)})
+        self.gateway.close()
+        try:
+            self.drives.close()
+        except DriveError as exc:
+            self.log.write({"event": "drive_error", "at_s": now, "error": str(exc)})
+        stats = self.loop.stats
+        self.log.write(
+            {
+                "event": "controller_stopped",
+                "at_s": now,
+                "cycles": stats.cycles,
+                "overruns": stats.overruns,
+                "max_lateness_s": stats.max_lateness_s,
+                "triggers": self.core.triggers,
+            }
+        )
