@@ -8,6 +8,7 @@ import struct
 import threading
 from typing import Any
 
+import can
 import canopen
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
@@ -39,7 +40,7 @@ class GatewayServer:
             action=self._action,
         )
 
-    async def _action(
+    async def _action(  # noqa: PLR0917 - pymodbus calls the hook positionally
         self,
         function_code: int,
         start_address: int,
@@ -128,8 +129,7 @@ class FakeDrive:
         self.faulted = False
         self.lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name=f"fake-drive-{node_id}",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._run, name=f"fake-drive-{node_id}", daemon=True)
         self._thread.start()
 
     def _on_rpdo1(self, can_id: int, data: bytearray, timestamp: float) -> None:
@@ -177,7 +177,7 @@ class FakeDrive:
                 else:
                     self.network.send_message(0x180 + self.node_id, struct.pack("<Hi", sw, vel))
                     self.network.send_message(0x280 + self.node_id, struct.pack("<i", pos))
-            except Exception:  # noqa: BLE001 - bus closed during teardown
+            except (can.CanError, OSError, RuntimeError):  # bus closed during teardown
                 return
 
     def close(self) -> None:

@@ -1,0 +1,125 @@
+"""DriveBus (canopen BaseNode402 masters) against fake CiA 402 drives on the virtual bus."""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import canopen
+import pytest
+
+from controller.config import CanConfig
+from controller.drives import DriveBus, DriveRole
+from tests.controller.fakes import FakeDrive
+from tests.controller.helpers import plant_config
+
+# Waiting for frames across threads on a noisy 2-core machine: 3 s is generous against
+# the 10 ms TPDO event timer and the 100 ms heartbeat.
+WAIT_S = 3.0
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
+
+
+@dataclass
+class Bench:
+    bus: DriveBus
+    drives: dict[DriveRole, FakeDrive]
+    network: canopen.Network
+
+
+@pytest.fixture
+def bench() -> Iterator[Bench]:
+    channel = f"ctl-{uuid.uuid4().hex}"
+    cfg = plant_config()
+    can_cfg = CanConfig.model_validate(
+        {
+            **cfg.can.model_dump(),
+            "interface": "virtual",
+            "channel": channel,
+            "bitrate": None,
+            "heartbeat_timeout_s": 0.5,
+        }
+    )
+    network = canopen.Network()
+    network.connect(interface="virtual", channel=channel)
+    drives = {
+        DriveRole.C1: FakeDrive(network=network, role=DriveRole.C1, node_id=1),
+        DriveRole.C2: FakeDrive(network=network, role=DriveRole.C2, node_id=2),
+        DriveRole.SINGULATOR: FakeDrive(network=network, role=DriveRole.SINGULATOR, node_id=3),
+    }
+    bus = DriveBus(config=can_cfg, singulation=cfg.singulation, clock=time.monotonic)
+    try:
+        bus.open()
+        yield Bench(bus=bus, drives=drives, network=network)
+    finally:
+        bus.close()
+        for drive in drives.values():
+            drive.close()
+        network.disconnect()
+
+
+def test_start_configures_and_enables_every_drive(bench: Bench) -> None:
+    bench.bus.start()
+    for role, drive in bench.drives.items():
+        assert drive.statusword & 0x6F == 0x27, role
+        od = drive.node
+        assert od.sdo[0x1017].raw == 100  # heartbeat producer written by SDO
+        expected_mode = 1 if role is DriveRole.SINGULATOR else 3
+        assert od.sdo[0x6060].raw == expected_mode
+        assert od.sdo[0x6084].raw == 1000  # safe stop 1 m/s^2 in mm/s^2
+        # the PDO mapping was written (and re-enabled): TPDO1 starts with the statusword
+        assert od.sdo[0x1A00][1].raw == 0x6041_0010
+        assert od.sdo[0x1800][1].raw & 0x8000_0000 == 0
+
+
+def test_speeds_actuals_and_trigger(bench: Bench) -> None:
+    bench.bus.start()
+    bench.bus.command_speeds(c1_speed_m_s=0.3, c2_speed_m_s=0.46)
+    assert wait_for(lambda: bench.drives[DriveRole.C1].target == 300)
+    assert bench.drives[DriveRole.C2].target == 460
+    assert wait_for(
+        lambda: bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).velocity_m_s == 0.3
+    )
+    act = bench.bus.actuals(DriveRole.C1, now_s=time.monotonic())
+    assert act.fault is None
+    assert act.heartbeat_ok
+    assert wait_for(
+        lambda: bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).position_m > 0.0
+    )
+    bench.bus.trigger()
+    bench.bus.command_speeds(c1_speed_m_s=0.3, c2_speed_m_s=0.46)  # drops bit 4
+    bench.bus.trigger()
+    drum = bench.drives[DriveRole.SINGULATOR]
+    assert wait_for(lambda: len(drum.set_points) == 2)
+    assert drum.set_points == [1000, 2000]  # one finger pitch each, rising bit 4 each
+
+
+def test_emcy_and_fault_then_reset(bench: Bench) -> None:
+    bench.bus.start()
+    bench.drives[DriveRole.C2].fault(0x2310)
+    assert wait_for(
+        lambda: bench.bus.actuals(DriveRole.C2, now_s=time.monotonic()).fault is not None
+    )
+    bench.bus.reset_faults()
+    assert bench.drives[DriveRole.C2].statusword & 0x6F == 0x27
+    assert wait_for(lambda: bench.bus.actuals(DriveRole.C2, now_s=time.monotonic()).fault is None)
+
+
+def test_heartbeat_loss_is_seen(bench: Bench) -> None:
+    bench.bus.start()
+    assert wait_for(lambda: bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).heartbeat_ok)
+    bench.drives[DriveRole.C1].node.nmt.stop_heartbeat()
+    # 0.5 s consumer timeout; the predicate turns after it
+    assert wait_for(
+        lambda: not bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).heartbeat_ok
+    )
+    assert bench.bus.actuals(DriveRole.C2, now_s=time.monotonic()).heartbeat_ok

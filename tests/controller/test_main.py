@@ -1,0 +1,105 @@
+"""The console script: --check-config, bad configs, and clean shutdown on SIGTERM/SIGINT
+of a real subprocess polling a real Modbus server on 127.0.0.1."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import yaml
+
+from controller.config import PACKAGED_PLANT_CONFIG, with_endpoints
+from controller.main import main
+from tests.controller.fakes import GatewayServer
+from tests.controller.helpers import image, plant_config
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_check_config_accepts_plant_yaml(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--config", str(PACKAGED_PLANT_CONFIG), "--check-config"]) == 0
+    out = capsys.readouterr().out
+    assert "config OK" in out
+    assert "192.168.1.254:502" in out  # printed, never contacted
+
+
+def test_bad_config_exits_2_naming_file_line_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bad.yaml"
+    text = PACKAGED_PLANT_CONFIG.read_text().replace("port: 502", "port: 99999")
+    path.write_text(text)
+    line = next(i for i, t in enumerate(text.splitlines(), start=1) if "port: 99999" in t)
+    assert main(["--config", str(path), "--check-config"]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}:{line}: gateway.port:" in err
+
+
+@pytest.fixture
+def server() -> Iterator[GatewayServer]:
+    srv = GatewayServer()
+    srv.start()
+    srv.inputs = image()
+    try:
+        yield srv
+    finally:
+        srv.stop()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_clean_shutdown_on_signal(server: GatewayServer, tmp_path: Path, signum: int) -> None:
+    # No drives on this virtual bus: the controller runs in the safe state (drives
+    # cannot be enabled) and keeps polling the gateway, which is what we observe.
+    cfg = with_endpoints(
+        plant_config(),
+        gateway_host="127.0.0.1",
+        gateway_port=server.port,
+        can_interface="virtual",
+        can_channel=f"main-{uuid.uuid4().hex}",
+    )
+    data = cfg.model_dump(mode="json")
+    log_path = tmp_path / "events.jsonl"
+    data["log"]["path"] = str(log_path)
+    data["can"]["sdo_timeout_s"] = 0.05
+    config_path = tmp_path / "controller.yaml"
+    config_path.write_text(yaml.safe_dump(data))
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "controller.main", "--config", str(config_path)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        # 15 s for interpreter start-up and the first polls on a loaded machine
+        deadline = time.monotonic() + 15.0
+        while time.monotonic() < deadline and len(server.writes) < 5:
+            time.sleep(0.05)
+        assert len(server.writes) >= 5, "controller did not poll"
+        assert server.writes[-1] & 0b1000  # safe-state lamp: no drives
+        proc.send_signal(signum)
+        code = proc.wait(timeout=15.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5.0)
+        assert proc.stderr is not None
+        proc.stderr.close()
+    assert code == 0
+    assert server.writes[-1] == 0  # outputs dropped on the way out
+    events = [json.loads(line) for line in log_path.read_text().splitlines()]
+    names = [e["event"] for e in events]
+    assert "drives_start_failed" in names
+    assert {"event": "signal", "signal": signal.Signals(signum).name}.items() <= next(
+        e for e in events if e["event"] == "signal"
+    ).items()
+    assert names[-1] == "controller_stopped"

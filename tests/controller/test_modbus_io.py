@@ -1,0 +1,127 @@
+"""GatewayClient against a real pymodbus server on 127.0.0.1: reads, writes, timeouts,
+back-off and reconnect."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from controller.config import GatewayConfig
+from controller.errors import GatewayError, GatewayUnavailableError
+from controller.modbus_io import GatewayClient
+from tests.controller.fakes import GatewayServer
+from tests.controller.helpers import plant_config
+
+
+@pytest.fixture
+def server() -> Iterator[GatewayServer]:
+    srv = GatewayServer()
+    srv.start()
+    try:
+        yield srv
+    finally:
+        srv.stop()
+
+
+def client_for(server: GatewayServer, **gateway: object) -> GatewayClient:
+    cfg = plant_config()
+    gw = GatewayConfig.model_validate(
+        {
+            **cfg.gateway.model_dump(),
+            "host": "127.0.0.1",
+            "port": server.port,
+            "request_timeout_s": 0.2,
+            **gateway,
+        }
+    )
+    return GatewayClient(gateway=gw, station=cfg.station)
+
+
+def test_reads_the_image_and_writes_the_output_word(server: GatewayServer) -> None:
+    server.inputs = list(range(100, 110))
+    client = client_for(server)
+    try:
+        assert client.read_inputs(now_s=0.0) == list(range(100, 110))
+        client.write_outputs(now_s=0.0, word=0b0101)
+        assert server.writes == [0b0101]
+    finally:
+        client.close()
+
+
+def test_input_registers_function_reads_the_same_image(server: GatewayServer) -> None:
+    server.inputs = [7] * 10
+    client = client_for(server, read_function="input")
+    try:
+        assert client.read_inputs(now_s=0.0) == [7] * 10
+    finally:
+        client.close()
+
+
+def test_backoff_then_reconnect_after_the_gateway_returns(server: GatewayServer) -> None:
+    client = client_for(server, reconnect_initial_s=0.1, reconnect_max_s=0.4)
+    try:
+        assert client.read_inputs(now_s=0.0) == [0] * 10
+        server.stop()
+        with pytest.raises(GatewayError):
+            client.read_inputs(now_s=1.0)  # the connection was closed by the server
+        requests = server.requests
+        # inside the back-off nothing is sent (the server is down anyway; what matters
+        # is that the adapter does not even try: it raises the "unavailable" kind)
+        with pytest.raises(GatewayUnavailableError):
+            client.read_inputs(now_s=1.05)
+        # back-off doubles: 0.1, 0.2, 0.4, 0.4 (capped)
+        now = 1.1
+        expected_backoffs = [0.2, 0.4, 0.4]
+        for backoff in expected_backoffs:
+            with pytest.raises(GatewayError) as info:
+                client.read_inputs(now_s=now)
+            assert not isinstance(info.value, GatewayUnavailableError)
+            assert f"next attempt in {backoff:.2f} s" in str(info.value)
+            with pytest.raises(GatewayUnavailableError):
+                client.read_inputs(now_s=now + backoff - 0.01)
+            now += backoff
+        server.start()  # same port
+        server.inputs = [1] * 10
+        assert client.read_inputs(now_s=now) == [1] * 10
+        assert server.requests > requests
+        assert client.connects == 2
+    finally:
+        client.close()
+
+
+def test_timeout_closes_the_connection_and_the_next_read_is_clean(server: GatewayServer) -> None:
+    client = client_for(server, request_timeout_s=0.1, reconnect_initial_s=0.05)
+    try:
+        client.read_inputs(now_s=0.0)
+        server.hang = True
+        started = time.monotonic()
+        with pytest.raises(GatewayError):
+            client.read_inputs(now_s=1.0)
+        # 0.1 s timeout; 2 s bound is generous for the noisy 2-core machine
+        assert time.monotonic() - started < 2.0
+        assert not client.connected
+        server.hang = False
+        server.inputs = [5] * 10
+        # a fresh connection: no late answer of the hung request can be mistaken for this one
+        assert client.read_inputs(now_s=1.2) == [5] * 10
+    finally:
+        client.close()
+
+
+def test_connection_refused_is_a_gateway_error() -> None:
+    srv = GatewayServer()
+    srv.start()
+    port = srv.port
+    srv.stop()  # nothing listens on this loopback port now
+    cfg = plant_config()
+    gw = GatewayConfig.model_validate(
+        {**cfg.gateway.model_dump(), "host": "127.0.0.1", "port": port}
+    )
+    client = GatewayClient(gateway=gw, station=cfg.station)
+    try:
+        with pytest.raises(GatewayError, match="connect failed"):
+            client.read_inputs(now_s=0.0)
+    finally:
+        client.close()

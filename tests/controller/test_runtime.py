@@ -1,0 +1,248 @@
+"""The runtime shell end to end: real pymodbus server, fake drives on the virtual bus,
+real monotonic clock; gateway loss -> safe state -> recovery, drive fault, trigger."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import canopen
+import pytest
+
+from controller.config import ControllerConfig, with_endpoints
+from controller.drives import DriveBus, DriveRole
+from controller.eventlog import EventLog
+from controller.modbus_io import GatewayClient
+from controller.runtime import ControllerRuntime, FixedPeriodLoop, MonotonicClock
+from tests.controller.fakes import FakeDrive, GatewayServer
+from tests.controller.helpers import image, lah_beam_of, plant_config
+
+# Real-time waits: generous against 40 ms polls on a noisy 2-core machine.
+WAIT_S = 8.0
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
+
+
+class ManualClock:
+    """A clock the test moves by hand; sleeping advances it."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, at_s: float, stop: threading.Event) -> bool:
+        self.t = max(self.t, at_s)
+        return not stop.is_set()
+
+
+def test_fixed_period_loop_counts_and_skips_overruns() -> None:
+    clock = ManualClock()
+    loop = FixedPeriodLoop(period_s=0.04, clock=clock)
+    starts: list[float] = []
+
+    def body(now: float, next_deadline: float) -> None:
+        starts.append(now)
+        if len(starts) == 3:
+            clock.t += 0.13  # this cycle's work takes 130 ms: 3 slots missed
+
+    loop.run(body, stop=threading.Event(), max_cycles=6)
+    assert starts[:3] == pytest.approx([0.0, 0.04, 0.08])
+    # the 4th starts at 0.21 (late), counted as 3 missed slots, then back on the grid
+    assert starts[3] == pytest.approx(0.21)
+    assert loop.stats.overruns == 2
+    assert starts[4:] == pytest.approx([0.24, 0.28])
+    assert loop.stats.consecutive_overruns == 0
+
+
+@dataclass
+class Rig:
+    server: GatewayServer
+    drives: dict[DriveRole, FakeDrive]
+    runtime: ControllerRuntime
+    log_path: Path
+    thread: threading.Thread
+
+    def events(self) -> list[dict[str, Any]]:
+        return [json.loads(line) for line in self.log_path.read_text().splitlines() if line]
+
+    def has_event(self, name: str, **fields: Any) -> bool:
+        return any(
+            e["event"] == name and all(e.get(k) == v for k, v in fields.items())
+            for e in self.events()
+        )
+
+
+def rig_config(
+    server: GatewayServer, channel: str, log_path: Path, **over: Any
+) -> ControllerConfig:
+    plant = plant_config()
+    cfg = with_endpoints(
+        plant,
+        gateway_host="127.0.0.1",
+        gateway_port=server.port,
+        can_interface="virtual",
+        can_channel=channel,
+    )
+    data = cfg.model_dump(mode="json")
+    data["gateway"].update(request_timeout_s=0.1, reconnect_initial_s=0.05, reconnect_max_s=0.2)
+    data["safety"].update(recovery_healthy_polls=5)
+    data["log"]["path"] = str(log_path)
+    for section, values in over.items():
+        data[section].update(values)
+    return ControllerConfig.model_validate(data)
+
+
+@pytest.fixture
+def make_rig(tmp_path: Path) -> Iterator[Callable[..., Rig]]:
+    created: list[tuple[Rig, canopen.Network]] = []
+
+    def make(**over: Any) -> Rig:
+        server = GatewayServer()
+        server.start()
+        server.inputs = image()
+        channel = f"rt-{uuid.uuid4().hex}"
+        network = canopen.Network()
+        network.connect(interface="virtual", channel=channel)
+        drives = {
+            role: FakeDrive(network=network, role=role, node_id=nid)
+            for role, nid in ((DriveRole.C1, 1), (DriveRole.C2, 2), (DriveRole.SINGULATOR, 3))
+        }
+        log_path = tmp_path / f"events-{len(created)}.jsonl"
+        cfg = rig_config(server, channel, log_path, **over)
+        clock = MonotonicClock()
+        bus = DriveBus(config=cfg.can, singulation=cfg.singulation, clock=clock.now)
+        bus.open()
+        runtime = ControllerRuntime(
+            config=cfg,
+            clock=clock,
+            gateway=GatewayClient(gateway=cfg.gateway, station=cfg.station),
+            drives=bus,
+            log=EventLog(path=log_path),
+        )
+        thread = threading.Thread(target=runtime.run, name="controller-loop", daemon=True)
+        rig = Rig(server=server, drives=drives, runtime=runtime, log_path=log_path, thread=thread)
+        created.append((rig, network))
+        thread.start()
+        return rig
+
+    yield make
+    for rig, network in created:
+        rig.runtime.stop.set()
+        rig.thread.join(10.0)
+        rig.runtime.log.close()
+        rig.server.stop()
+        for drive in rig.drives.values():
+            drive.close()
+        network.disconnect()
+
+
+def test_gateway_loss_safe_state_and_recovery(make_rig: Callable[..., Rig]) -> None:
+    rig = make_rig()
+    c1 = rig.drives[DriveRole.C1]
+    assert wait_for(lambda: rig.has_event("drives_enabled"))
+    assert wait_for(lambda: c1.target == 300)  # nominal C1 0.30 m/s, no object
+    # the running lamp (do2) toggles every 0.5 s
+    assert wait_for(lambda: any(w & 0b100 for w in rig.server.writes))
+    assert wait_for(lambda: any(not w & 0b100 for w in rig.server.writes))
+
+    rig.server.stop()
+    assert wait_for(lambda: rig.has_event("safe_state_entered", causes=["gateway-loss"]))
+    assert wait_for(lambda: c1.target == 0)  # conveyors commanded to stop
+    assert rig.drives[DriveRole.C2].target == 0
+
+    writes_before = len(rig.server.writes)
+    rig.server.start()
+    assert wait_for(lambda: rig.has_event("safe_state_left"))
+    assert wait_for(lambda: c1.target == 300)
+    assert wait_for(lambda: len(rig.server.writes) > writes_before)
+    # the first writes after the reconnect carry the safe-state lamp (do3), then not
+    new = rig.server.writes[writes_before:]
+    assert new[0] & 0b1000
+    assert wait_for(lambda: not rig.server.writes[-1] & 0b1000)
+
+
+def test_sensor_fault_sets_do1_and_drive_fault_recovers_by_reset(
+    make_rig: Callable[..., Rig],
+) -> None:
+    rig = make_rig()
+    assert wait_for(lambda: rig.drives[DriveRole.C1].target == 300)
+    rig.server.inputs = image(lah1_lead_mA=1.0)  # wire break
+    assert wait_for(lambda: rig.has_event("safe_state_entered", causes=["sensor-fault"]))
+    assert wait_for(lambda: bool(rig.server.writes[-1] & 0b10))  # do1
+    rig.server.inputs = image()
+    assert wait_for(lambda: rig.has_event("safe_state_left"))
+
+    rig.drives[DriveRole.C2].fault(0x2310)
+    assert wait_for(lambda: rig.has_event("safe_state_entered", causes=["drive-fault"]))
+    assert wait_for(lambda: rig.has_event("drive_fault_reset"))
+    assert wait_for(lambda: sum(e["event"] == "safe_state_left" for e in rig.events()) == 2)
+    assert wait_for(lambda: rig.drives[DriveRole.C2].target == 460)
+
+
+def test_closed_loop_trigger_between_polls(make_rig: Callable[..., Rig]) -> None:
+    # A tiny plant in the test: the object rides C1 (position from the fake drive) and
+    # the server's LAH1 image follows it every 2 ms. Law (14) off: C1 at 0.30 m/s.
+    rig = make_rig(singulation={"use_law_14": False, "e_d_m": 0.45})
+    c1 = rig.drives[DriveRole.C1]
+    front0 = 0.12
+    stop = threading.Event()
+    crossing: list[float] = []
+
+    def plant() -> None:
+        while not stop.wait(0.002):
+            with c1.lock:
+                belt_m = c1.position_um / 1e6
+            front = front0 + belt_m
+            if front >= 0.45 and not crossing:
+                crossing.append(time.monotonic())
+            lead = lah_beam_of(front)
+            trail = lah_beam_of(front - 0.2)
+            rig.server.inputs = image(lah1=(lead, None if trail is None else trail + 1))
+
+    assert wait_for(lambda: c1.target == 300)
+    thread = threading.Thread(target=plant, name="mini-plant", daemon=True)
+    thread.start()
+    try:
+        drum = rig.drives[DriveRole.SINGULATOR]
+        assert wait_for(lambda: len(drum.set_points) >= 1)
+        sent = [e for e in rig.events() if e["event"] == "trigger_sent"]
+        assert len(sent) == 1
+        planned = [e for e in rig.events() if e["event"] == "trigger_planned"]
+        # planned between polls (the fire instant is not a poll instant)
+        assert planned[0]["fire_at_s"] > planned[0]["at_s"]
+        assert drum.set_points == [1000]
+    finally:
+        stop.set()
+        thread.join(2.0)
+    # The fake drive integrates in 10 ms steps and the test's plant samples every 2 ms
+    # on a loaded machine: only a coarse timing check is meaningful here (the accuracy
+    # figures come from bench/trigger.py): within 3 poll periods of the crossing.
+    assert crossing
+    # the runtime's clock is time.monotonic, the same clock the plant thread stamps with
+    assert abs(sent[0]["at_s"] - crossing[0]) < 3 * 0.04
+
+
+def test_clean_shutdown_zeroes_outputs_and_speeds(make_rig: Callable[..., Rig]) -> None:
+    rig = make_rig()
+    assert wait_for(lambda: rig.drives[DriveRole.C1].target == 300)
+    rig.runtime.stop.set()
+    rig.thread.join(10.0)
+    assert not rig.thread.is_alive()
+    assert rig.server.writes[-1] == 0
+    assert wait_for(lambda: rig.drives[DriveRole.C1].target == 0)
+    assert rig.has_event("controller_stopped")
