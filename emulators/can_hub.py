@@ -32,6 +32,7 @@ import heapq
 import itertools
 import logging
 import re
+import socket
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
@@ -85,7 +86,9 @@ class HubConfig:
     ``port`` 0 picks a free port. ``join_settle_s``: see :class:`_Client` (python-can
     workaround). ``max_command_chars``: a command longer than this without its closing
     ``>`` is malformed. ``max_backlog_bytes``: a client that falls this far behind in
-    reading is disconnected rather than stalling the bus.
+    reading is disconnected rather than stalling the bus. ``send_buffer_bytes``: the
+    kernel send buffer per client (SO_SNDBUF; fixed so that the backlog limit means the
+    same on every machine; 256 kB is over a second of a busy bus).
     """
 
     host: str = "127.0.0.1"
@@ -94,6 +97,7 @@ class HubConfig:
     join_settle_s: float = 0.05
     max_command_chars: int = 128
     max_backlog_bytes: int = 4 * 1024 * 1024
+    send_buffer_bytes: int = 256 * 1024
 
 
 @dataclass
@@ -345,6 +349,9 @@ class CanHub:
         self._tasks.add(task)
         peer = writer.get_extra_info("peername")
         name = f"{peer[0]}:{peer[1]}" if isinstance(peer, tuple) else str(peer)
+        sock = writer.get_extra_info("socket")
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.config.send_buffer_bytes)
         client = _Client(name=name, writer=writer)
         self._clients[name] = client
         self.stats.clients_connected += 1
