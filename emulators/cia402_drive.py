@@ -252,7 +252,13 @@ class Cia402StateMachine:
         return number
 
     def initialised(self) -> int:
-        """Transition 1: self-test passed (automatic at power-up)."""
+        """Transition 1: self-test passed (automatic at power-up).
+
+        Raises:
+            Cia402TransitionError: not in NOT READY TO SWITCH ON.
+        """
+        if self.state is not S.NOT_READY_TO_SWITCH_ON:
+            raise Cia402TransitionError(from_state=self.state, to_state=S.SWITCH_ON_DISABLED)
         return self._go(S.SWITCH_ON_DISABLED)
 
     def command(self, command: Command402) -> tuple[int, ...]:
@@ -268,6 +274,12 @@ class Cia402StateMachine:
         if command is Command402.FAULT_RESET and state not in (S.FAULT, S.FAULT_REACTION_ACTIVE):
             return ()
         target = _command_target(command, state)
+        # Transition 1 is the self-test's and 15 the fault reset's: in NOT READY TO SWITCH
+        # ON and in FAULT no other command may take the table's edge out of the state.
+        if state is S.NOT_READY_TO_SWITCH_ON or (
+            state is S.FAULT and command is not Command402.FAULT_RESET
+        ):
+            raise Cia402TransitionError(from_state=state, to_state=target, command=command)
         if target is state:
             return ()
         if (
@@ -481,6 +493,7 @@ class Cia402Drive:
             network.unsubscribe(0, self._on_nmt)
         with contextlib.suppress(KeyError, ValueError):
             network.unsubscribe(0x80, self._on_sync)
+        network.subscribe(0, self.node.nmt.on_command)  # remove_network() unsubscribes it
         self.node.remove_network()
         network.nodes.pop(self.config.node_id, None)
         self._network = None
