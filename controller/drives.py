@@ -372,6 +372,7 @@ class DriveBus:
         """
         for state in self._drives.values():
             with self._lock:
+                had_emcy = bool(state.emcy_active)
                 state.emcy_active.clear()
             node = state.node
             try:
@@ -379,10 +380,15 @@ class DriveBus:
                     node.rpdo[1]["Target position"].raw = state.target
                 else:
                     node.rpdo[1]["Target velocity"].raw = 0
-                if node.is_faulted():  # type: ignore[no-untyped-call]
+                # The EMCY may arrive before the TPDO that shows FAULT: reset on either.
+                if had_emcy or node.is_faulted():  # type: ignore[no-untyped-call]
                     node.controlword = 0x0000
                     node.controlword = 0x0080
-                    node.tpdo[1].wait_for_reception(timeout=self._config.sdo_timeout_s)
+                    deadline = self._clock() + self._config.enable_timeout_s
+                    while self._clock() < deadline:
+                        node.tpdo[1].wait_for_reception(timeout=self._config.sdo_timeout_s)
+                        if not node.is_faulted():  # type: ignore[no-untyped-call]
+                            break
                 node.state = "OPERATION ENABLED"
             except (SdoError, RuntimeError, ValueError, can.CanError) as exc:
                 raise DriveError(f"{state.role.value}: fault reset failed: {exc}") from exc
