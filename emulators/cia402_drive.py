@@ -106,6 +106,9 @@ ZERO_SPEED_THRESHOLD = 5
 # Singulator position loop gain, 1/s: with the built-in plant's 20 ms lag the loop
 # tau*s^2 + s + k is overdamped (zeta = 1/(2*sqrt(0.02*10)) = 1.1).
 POSITION_LOOP_GAIN_1_S = 10.0
+# Timers (heartbeat, event timer, inhibit) fire when due within 1 us: tick instants are
+# sums of floats, and 0.1 s after 100.0 s must not slip a whole tick for a rounding bit.
+TIMER_EPSILON_S = 1e-6
 
 
 class DriveError(RigError):
@@ -574,6 +577,7 @@ class Cia402Drive:
         if code == EMCY_OVERCURRENT:
             # An overcurrent trip switches the power stage off at once: the axis coasts.
             self._demand_velocity = 0.0
+        self._command_plant(now_s=now_s)
         self.node.emcy.send(code, register, b"")
         log.warning("drive %s: trip 0x%04X", self.config.name, code)
         self._after_change(now_s=now_s)
@@ -749,7 +753,7 @@ class Cia402Drive:
         if (
             heartbeat_ms > 0
             and not self._heartbeat_stopped
-            and now_s - self._last_heartbeat_s >= heartbeat_ms / 1000.0
+            and now_s - self._last_heartbeat_s >= heartbeat_ms / 1000.0 - TIMER_EPSILON_S
         ):
             self._last_heartbeat_s = now_s
             self._send(0x700 + self.config.node_id, bytes([int(self.nmt_state)]))
@@ -905,12 +909,14 @@ class Cia402Drive:
             if trans_type is None or trans_type < 254:
                 continue
             inhibit_s = (pdo_map.inhibit_time or 0) / 10_000.0  # 100 us units
-            if now_s - tpdo.last_sent_at_s < inhibit_s:
+            if now_s - tpdo.last_sent_at_s < inhibit_s - TIMER_EPSILON_S:
                 continue
             data = self._fill(tpdo)
             timer_s = (pdo_map.event_timer or 0) / 1000.0
             timer_due = (
-                not changed_only and timer_s > 0.0 and (now_s - tpdo.last_sent_at_s >= timer_s)
+                not changed_only
+                and timer_s > 0.0
+                and now_s - tpdo.last_sent_at_s >= timer_s - TIMER_EPSILON_S
             )
             # Type 255 (device profile): timer and change of content; 254: timer only.
             changed = trans_type == 255 and data != tpdo.last_data
