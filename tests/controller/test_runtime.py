@@ -226,6 +226,8 @@ def test_closed_loop_trigger_between_polls(make_rig: Callable[..., Rig]) -> None
         # planned between polls (the fire instant is not a poll instant)
         assert planned[0]["fire_at_s"] > planned[0]["at_s"]
         assert drum.set_points == [1000]
+        # the trigger may come a little before the truth crossing: let the plant reach it
+        assert wait_for(lambda: bool(crossing))
     finally:
         stop.set()
         thread.join(2.0)
