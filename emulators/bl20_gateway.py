@@ -611,12 +611,11 @@ class Bl20Gateway:
         def fixed(words: Callable[[], list[int]]) -> _Reader:
             return lambda offset, n: words()[offset : offset + n]
 
-        def padded(words: Callable[[], list[int]], size: int) -> _Reader:
+        def padded(words: Callable[[], list[int]]) -> _Reader:
             def read(offset: int, n: int) -> list[int]:
                 data = words()
                 return [data[i] if i < len(data) else 0 for i in range(offset, offset + n)]
 
-            _ = size
             return read
 
         def per_module(words: Callable[[int], list[int]]) -> _Reader:
@@ -642,13 +641,13 @@ class Bl20Gateway:
             (
                 INPUT_IMAGE,
                 INPUT_IMAGE + INPUT_IMAGE_WORDS,
-                padded(self.packed_inputs, INPUT_IMAGE_WORDS),
+                padded(self.packed_inputs),
                 None,
             ),
             (
                 OUTPUT_IMAGE,
                 OUTPUT_IMAGE + OUTPUT_IMAGE_WORDS,
-                padded(self._output_image, OUTPUT_IMAGE_WORDS),
+                padded(self._output_image),
                 self._write_output_image,
             ),
             (IDENTIFIER, IDENTIFIER + IDENTIFIER_WORDS, fixed(lambda: list(gw.identifier)), None),

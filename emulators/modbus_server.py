@@ -18,7 +18,7 @@ import asyncio
 import collections
 import itertools
 import struct
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
@@ -80,27 +80,17 @@ class ModbusEvent:
     detail: str = ""
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
 class _Request:
-    """A decoded, validated request PDU (fields as the function code uses them)."""
+    """A decoded, validated request PDU. ``address``/``count``/``values`` are the read
+    or write span (the write span for FC 23, whose read span is ``read_*``)."""
 
-    __slots__ = ("address", "count", "fc", "read_address", "read_count", "values")
-
-    def __init__(
-        self,
-        *,
-        fc: int,
-        address: int,
-        count: int,
-        values: Sequence[int] = (),
-        read_address: int = 0,
-        read_count: int = 0,
-    ) -> None:
-        self.fc = fc
-        self.address = address
-        self.count = count
-        self.values = values
-        self.read_address = read_address
-        self.read_count = read_count
+    fc: int
+    address: int
+    count: int
+    values: tuple[int, ...] = ()
+    read_address: int = 0
+    read_count: int = 0
 
 
 def parse_request(pdu: bytes) -> _Request:
@@ -156,7 +146,7 @@ def parse_request(pdu: bytes) -> _Request:
             bits = tuple(int(data[5 + i // 8] >> (i % 8) & 1) for i in range(count))
             return _Request(fc=fc, address=address, count=count, values=bits)
         words = struct.unpack_from(f">{count}H", data, 5)
-        return _Request(fc=fc, address=address, count=count, values=words)
+        return _Request(fc=fc, address=address, count=count, values=tuple(words))
     # fc == 23
     if len(data) < 9:
         need(9)
@@ -176,7 +166,7 @@ def parse_request(pdu: bytes) -> _Request:
         fc=fc,
         address=write_address,
         count=write_count,
-        values=words,
+        values=tuple(words),
         read_address=read_address,
         read_count=read_count,
     )
@@ -366,6 +356,8 @@ class Bl20FramingSeam(ModbusProtocol):
             reconnect_delay_max=0.0,
             timeout_connect=0.0,
         )
+        # pymodbus prepares a listen call (0.0.0.0:502 when no address is given) for every
+        # protocol object; a connection never makes it.
         super().__init__(params, True)
         self.owner = owner
         self.connection_id = next(owner._ids)

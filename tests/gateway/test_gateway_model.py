@@ -269,3 +269,38 @@ def test_unknown_signal_is_refused_and_unwired_contract_signals_ignored() -> Non
     gw = steady_gateway()
     with pytest.raises(GatewayError, match="unknown plant signal"):
         gw.feed(values={"lah9_leading_mA": 1.0}, at_s=200.0)
+
+
+# (signal, value, raw word, channel diagnostic bits); raw per HARDWARE.md's formulas
+DIAGNOSTIC_POINTS = [
+    ("lah1_leading_mA", 4.0, 0x0000, 0),
+    ("lah1_leading_mA", 12.0, 16384, 0),
+    ("lah1_leading_mA", 20.0, 0x7FFF, 0),
+    ("lah1_leading_mA", 20.2, 0x7FFF, 0),
+    ("lah1_leading_mA", 20.5, 0x7FFF, 0x01),  # out of range
+    ("lah1_leading_mA", 3.8, 0xFE66, 0),
+    ("lah1_leading_mA", 3.5, 0xFC00, 0x01),  # round(-0.5 / 16 * 32767) = -1024
+    ("lah1_leading_mA", 3.0, 0xF800, 0x01),  # -2048; 3 mA is not below 3 mA
+    ("lah1_leading_mA", 2.0, 0x8000, 0x02),  # wire break: wire_break_raw
+    ("lav_leading_V", 0.0, 0x0000, 0),
+    ("lav_leading_V", 10.0, 0x7FFF, 0),
+    ("lav_leading_V", 10.1, 0x7FFF, 0),
+    ("lav_leading_V", 10.5, 0x7FFF, 0x01),
+]
+
+
+@pytest.mark.parametrize(("signal", "value", "raw", "diag"), DIAGNOSTIC_POINTS)
+def test_diagnostic_bits_through_the_register_map(
+    signal: str, value: float, raw: int, diag: int
+) -> None:
+    gw = steady_gateway(at_s=0.0, values={**STEADY_VALUES, signal: value})
+    slot = 1 if signal.endswith("_mA") else 2
+    packed_at = 0 if slot == 1 else 4
+    assert gw.read_registers(address=packed_at, count=1) == [raw]
+    assert gw.read_registers(address=MODULE_INPUTS + 32 * (slot - 1), count=1) == [raw]
+    assert gw.read_registers(address=MODULE_DIAGNOSTICS + 32 * (slot - 1), count=1) == [diag]
+    group = (1 << (slot - 1)) if diag else 0
+    status = 0x0001 if diag else 0
+    assert gw.read_registers(address=GROUP_DIAGNOSTICS, count=1) == [group]
+    assert gw.read_registers(address=STATUS, count=1) == [status]
+    assert gw.read_registers(address=0x0008, count=2) == [status, group]  # packed copies
