@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import dataclasses
 import itertools
 import struct
 from collections.abc import Callable
@@ -78,6 +79,14 @@ class ModbusEvent:
     response: str | None = None
     exception_code: int | None = None
     detail: str = ""
+
+    def as_record(self) -> dict[str, object]:
+        """The event as a JSON-ready dict (one line of the rig's modbus.jsonl), without
+        the fields that do not apply to its kind."""
+        record = dataclasses.asdict(self)
+        if record["values"] is not None:
+            record["values"] = list(record["values"])
+        return {k: v for k, v in record.items() if v is not None and v != ""}
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

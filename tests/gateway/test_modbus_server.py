@@ -4,6 +4,7 @@ recorder and the injected clock. Real sockets on 127.0.0.1, servers on free port
 from __future__ import annotations
 
 import asyncio
+import json
 import struct
 import time
 
@@ -303,6 +304,12 @@ def test_recorder_sees_every_request_and_connection() -> None:
         )  # fmt: skip
         assert (bad.response, bad.exception_code) == ("exception", 2)
         assert read.client.startswith("127.0.0.1:")
+        record = read.as_record()
+        assert json.loads(json.dumps(record)) == {
+            "at_s": 5.0, "kind": "request", "client": read.client, "transaction_id": 1,
+            "unit_id": 9, "function_code": 3, "address": 0, "count": 2,
+            "values": [16384, 0x7FFF], "response": "ok",
+        }  # fmt: skip
 
     run_async(body)
 
