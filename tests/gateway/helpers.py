@@ -185,11 +185,16 @@ class ThreadedServer:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self.server is not None:
-            asyncio.run_coroutine_threadsafe(self.server.stop(), self._loop).result(timeout=10.0)
+        async def stop() -> list[asyncio.Task[Any]]:
+            if self.server is not None:
+                await self.server.stop()
+            return [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+
+        leftover = asyncio.run_coroutine_threadsafe(stop(), self._loop).result(timeout=10.0)
         self._loop.call_soon_threadsafe(self._loop.stop)
         self._thread.join(timeout=10.0)
         self._loop.close()
+        assert not leftover, f"tasks outlived the server: {leftover}"
 
     def call(self, fn: Callable[[], T]) -> T:
         async def run() -> T:
