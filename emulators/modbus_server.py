@@ -64,7 +64,9 @@ class ModbusEvent:
     ``connect``, ``disconnect``, ``refused`` (connection limit or offline),
     ``framing_error`` (connection closed), ``reset`` (a fault reset the connection).
     ``at_s`` is the request's instant on the injected clock; ``values`` are the words or
-    bits written (writes) or read (reads); ``exception_code`` is set for exceptions.
+    bits written (writes) or read (reads); FC 23 records its read span in ``address`` /
+    ``count`` / ``values`` and its write in ``write_address`` / ``written``;
+    ``exception_code`` is set for exceptions.
     """
 
     at_s: float
@@ -78,14 +80,17 @@ class ModbusEvent:
     values: tuple[int, ...] | None = None
     response: str | None = None
     exception_code: int | None = None
+    write_address: int | None = None
+    written: tuple[int, ...] | None = None
     detail: str = ""
 
     def as_record(self) -> dict[str, object]:
         """The event as a JSON-ready dict (one line of the rig's modbus.jsonl), without
         the fields that do not apply to its kind."""
         record = dataclasses.asdict(self)
-        if record["values"] is not None:
-            record["values"] = list(record["values"])
+        for key in ("values", "written"):
+            if record[key] is not None:
+                record[key] = list(record[key])
         return {k: v for k, v in record.items() if v is not None and v != ""}
 
 
@@ -501,6 +506,8 @@ class Bl20FramingSeam(ModbusProtocol):
                 values=values,
                 response="dropped" if dropped else ("exception" if exception_code else "ok"),
                 exception_code=exception_code,
+                write_address=request.address if request is not None and fc == 23 else None,
+                written=request.values if request is not None and fc == 23 else None,
             )
         )
         if dropped:

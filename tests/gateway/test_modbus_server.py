@@ -286,13 +286,14 @@ def test_recorder_sees_every_request_and_connection() -> None:
             clock.advance(0.04)
             await c.request(write_registers_pdu(OUTPUT_IMAGE, [1]))
             await c.request(read_pdu(3, 0x0200, 1))
+            await c.request(struct.pack(">BHHHHBH", 23, 0, 2, OUTPUT_IMAGE, 1, 2, 0b0010))
             await c.close()
             for _ in range(100):
                 if any(e.kind == "disconnect" for e in events):
                     break
                 await asyncio.sleep(0.01)
         kinds = [e.kind for e in events]
-        assert kinds == ["connect", "request", "request", "request", "disconnect"]
+        assert kinds == ["connect", "request", "request", "request", "request", "disconnect"]
         read, write, bad = events[1:4]
         assert (read.at_s, read.unit_id, read.function_code, read.address, read.count) == (
             5.0, 9, 3, 0, 2,
@@ -303,6 +304,9 @@ def test_recorder_sees_every_request_and_connection() -> None:
             pytest.approx(5.04), 16, OUTPUT_IMAGE, (1,),
         )  # fmt: skip
         assert (bad.response, bad.exception_code) == ("exception", 2)
+        rw = events[4]
+        assert (rw.function_code, rw.address, rw.count, rw.values) == (23, 0, 2, (16384, 0x7FFF))
+        assert (rw.write_address, rw.written) == (OUTPUT_IMAGE, (0b0010,))
         assert read.client.startswith("127.0.0.1:")
         record = read.as_record()
         assert json.loads(json.dumps(record)) == {
