@@ -508,3 +508,25 @@ def test_port_in_use_is_a_server_error() -> None:
                 await second.start()
 
     run_async(body)
+
+
+def test_a_failing_before_request_hook_closes_only_that_connection() -> None:
+    async def body() -> None:
+        fail = [True]
+
+        def before_request(now_s: float) -> None:
+            if fail[0]:
+                raise RuntimeError(f"plant refused to advance to {now_s}")
+
+        async with server(before_request=before_request) as srv:
+            c = await AsyncMbap.connect(srv.port)
+            await c.send(adu(transaction_id=1, pdu=read_pdu(3, 0, 1)))
+            assert await c.closed_by_peer(timeout_s=PROMPT_S)
+            await c.close()
+            fail[0] = False
+            ok = await AsyncMbap.connect(srv.port)
+            assert (await ok.request(read_pdu(3, 0, 1))).registers() == [16384]
+            await ok.close()
+            assert srv.connection_count <= 1
+
+    run_async(body)
