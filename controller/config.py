@@ -184,8 +184,8 @@ class SlipConfig(_Frozen):
 
     estimator: SlipEstimator = SlipEstimator.DRIFT
     v_m_m_s: PositiveS = 0.30
-    drift_threshold_m: PositiveS = 0.009
-    reference_samples: int = Field(default=3, ge=1)
+    drift_threshold_m: PositiveS = 0.006
+    reference_samples: int = Field(default=5, ge=1)
     smoothing_samples: int = Field(default=1, ge=1)
     jump_m: PositiveS = 0.03
     alarm_hold_s: PositiveS = 1.0

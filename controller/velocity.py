@@ -23,6 +23,7 @@ relative speed dv is seen after roughly ``threshold / dv`` instead of never.
 
 from __future__ import annotations
 
+import statistics
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -168,7 +169,9 @@ class DriftSlipDetector:
         reference_samples: polls averaged to fix each edge's reference offset.
         jump_m: an offset step larger than this between two polls means the edge signal
             now belongs to another object (or re-appeared): re-reference that edge (m).
-        smoothing_samples: moving average over this many fused drifts (1 = none).
+        smoothing_samples: median over this many fused drifts (1 = none); a median of 3
+            rejects the single-poll outliers (analog noise rounding to the neighbour
+            beam) that would otherwise set the threshold.
         slope_samples: window of the least-squares slope for the speed estimate.
     """
 
@@ -234,7 +237,7 @@ class DriftSlipDetector:
             self.last_speed_m_s = None
             return SlipEstimate(at_s=now_s, object_speed_m_s=None, statistic=None, slipping=False)
         self._fused.append(sum(drifts) / len(drifts))
-        drift_m = sum(self._fused) / len(self._fused)
+        drift_m = statistics.median(self._fused)
         self._track.append((now_s, drift_m))
         speed = None
         if len(self._track) >= 2:

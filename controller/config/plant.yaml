@@ -45,8 +45,8 @@ sensors:
 slip:
   estimator: drift
   v_m_m_s: 0.30
-  drift_threshold_m: 0.009
-  reference_samples: 3
+  drift_threshold_m: 0.006      # bench/slip.py: zero false alarms at 4.9 mm (40 ms polls)
+  reference_samples: 5
   smoothing_samples: 1
   jump_m: 0.03
   alarm_hold_s: 1.0

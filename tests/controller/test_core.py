@@ -94,8 +94,8 @@ def test_slip_raises_do0_and_clears_after_the_hold() -> None:
     alarm = [now for now, c in results if c.output_word & 0b1]
     assert alarm, "slip not detected"
     assert all(now >= 0.4 for now in alarm)
-    # 9 mm drift + 1 pitch quantization at 0.1 m/s: alarm within 0.14 s + one poll
-    assert alarm[0] - 0.4 <= 0.14 + T
+    # 6 mm drift + 1 pitch quantization at 0.1 m/s: alarm within 0.11 s + one poll
+    assert alarm[0] - 0.4 <= 0.11 + T
     assert any(e["event"] == "slip_alarm_set" for _, c in results for e in c.events)
 
 
