@@ -123,14 +123,21 @@ class BusUrl:
     def __str__(self) -> str:
         return f"socketcand://{self.host}:{self.port}/{self.channel}"
 
-    def open_bus(self) -> can.BusABC:
+    def open_bus(self, *, tcp_tune: bool = True) -> can.BusABC:
         """Join the bus with python-can's stock socketcand interface (blocking handshake).
+
+        ``tcp_tune`` is the interface's own option (TCP_NODELAY and quick ACKs); without it
+        a client's small frames can wait for delayed ACKs.
 
         Raises:
             can.CanError: the handshake failed; OSError / TimeoutError: no hub there.
         """
         bus: can.BusABC = can.Bus(
-            interface="socketcand", host=self.host, port=self.port, channel=self.channel
+            interface="socketcand",
+            host=self.host,
+            port=self.port,
+            channel=self.channel,
+            tcp_tune=tcp_tune,
         )
         return bus
 
@@ -360,6 +367,12 @@ class CanHub:
             writer.write(b"< hi >")
             while True:
                 chunk = await reader.read(65536)
+                if sock is not None and chunk:
+                    # python-can's client leaves Nagle on (unless tcp_tune=True): its next
+                    # small frame waits for our ACK, and Linux delays ACKs up to 40 ms.
+                    # Quick-ACK mode (reset by the kernel, so set after every read) keeps
+                    # such a client's frames flowing without a 40 ms tail.
+                    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_QUICKACK, 1)
                 if not chunk:
                     if buffer.strip():
                         raise SocketcandProtocolError(
