@@ -241,7 +241,6 @@ class CanConfig(_Frozen):
     c1_node_id: int = Field(default=1, ge=1, le=127)
     c2_node_id: int = Field(default=2, ge=1, le=127)
     singulator_node_id: int = Field(default=3, ge=1, le=127)
-    controller_node_id: int = Field(default=0x7F, ge=1, le=127)
     configure_pdos: bool = True
     tpdo_event_timer_ms: int = Field(default=10, ge=1, le=65535)
     heartbeat_producer_ms: int = Field(default=100, ge=1, le=65535)
@@ -252,7 +251,7 @@ class CanConfig(_Frozen):
 
     @model_validator(mode="after")
     def _distinct_ids(self) -> Self:
-        ids = [self.c1_node_id, self.c2_node_id, self.singulator_node_id, self.controller_node_id]
+        ids = [self.c1_node_id, self.c2_node_id, self.singulator_node_id]
         if len(set(ids)) != len(ids):
             raise ValueError("node ids must be distinct")
         return self

@@ -75,7 +75,6 @@ can:
   c1_node_id: 1
   c2_node_id: 2
   singulator_node_id: 3
-  controller_node_id: 127
   configure_pdos: true
   tpdo_event_timer_ms: 10
   heartbeat_producer_ms: 100

@@ -5,9 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from pydantic import BaseModel
 
 from controller.config import (
     PACKAGED_PLANT_CONFIG,
+    ControllerConfig,
     endpoint_free,
     load_config,
     parse_config,
@@ -107,3 +109,29 @@ def test_rig_variant_differs_from_plant_only_in_endpoints() -> None:
         ("can", "interface"),
         ("can", "bitrate"),
     }
+
+
+def _leaf_paths(model: type[BaseModel], prefix: str = "") -> list[str]:
+    paths = []
+    for name, info in model.model_fields.items():
+        annotation = info.annotation
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            paths += _leaf_paths(annotation, f"{prefix}{name}.")
+        else:
+            paths.append(prefix + name)
+    return paths
+
+
+def test_every_config_field_is_documented() -> None:
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "controller.md").read_text()
+    missing = []
+    for path in _leaf_paths(ControllerConfig):
+        parts = path.split(".")
+        # the six station channels share one row; LAH2 shares LAH1's rows
+        if parts[0] == "station" and len(parts) == 3:
+            parts[1] = "lah1_leading"
+        if parts[:2] == ["sensors", "lah2"]:
+            parts[1] = "lah1"
+        if f"`{'.'.join(parts)}`" not in doc:
+            missing.append(path)
+    assert missing == []
