@@ -217,7 +217,7 @@ class SingulationConfig(_Frozen):
     trigger_mode: TriggerMode = TriggerMode.PREDICTIVE
     trigger_latency_s: float = Field(default=0.0, ge=0.0)
     front_window: int = Field(default=8, ge=1)
-    finger_pitch_counts: int = Field(default=1000, ge=1)
+    finger_pitch_counts: int = Field(default=1571, ge=1)
     min_trigger_interval_s: float = Field(default=0.2, ge=0.0)
 
     @model_validator(mode="after")

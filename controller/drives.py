@@ -254,7 +254,7 @@ class DriveBus:
         """Configure and enable every drive (blocking, start-up only).
 
         NMT pre-operational, heartbeat producer time, PDO mapping (if configured), mode
-        of operation and profile deceleration by SDO; NMT operational; then the CiA 402
+        of operation and (conveyors) profile acceleration/deceleration by SDO; NMT operational; then the CiA 402
         state machine to OPERATION ENABLED.
         """
         cfg = self._config
@@ -271,8 +271,11 @@ class DriveBus:
                     MODE_PROFILE_POSITION if role is DriveRole.SINGULATOR else MODE_PROFILE_VELOCITY
                 )
                 node.sdo[0x6060].raw = mode
-                node.sdo[0x6084].raw = decel_mm_s2
-                node.sdo[0x6083].raw = decel_mm_s2
+                if role is not DriveRole.SINGULATOR:
+                    # The safe-state ramp; the drum keeps its own profile (its units
+                    # are the drive's position units, not mm).
+                    node.sdo[0x6084].raw = decel_mm_s2
+                    node.sdo[0x6083].raw = decel_mm_s2
                 if role is DriveRole.SINGULATOR:
                     state.target = int(node.sdo[0x6064].raw)
                     node.rpdo[1]["Target position"].raw = state.target

@@ -64,7 +64,7 @@ singulation:
   trigger_mode: predictive
   trigger_latency_s: 0.0
   front_window: 8
-  finger_pitch_counts: 1000
+  finger_pitch_counts: 1571        # drum position units per finger: mrad, 4-finger drum (2 pi / 4)
   min_trigger_interval_s: 0.2
 
 can:

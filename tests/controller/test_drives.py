@@ -75,7 +75,10 @@ def test_start_configures_and_enables_every_drive(bench: Bench) -> None:
         assert od.sdo[0x1017].raw == 100  # heartbeat producer written by SDO
         expected_mode = 1 if role is DriveRole.SINGULATOR else 3
         assert od.sdo[0x6060].raw == expected_mode
-        assert od.sdo[0x6084].raw == 1000  # safe stop 1 m/s^2 in mm/s^2
+        if role is DriveRole.SINGULATOR:
+            assert od.sdo[0x6084].raw == 0  # the drum's own profile is left alone
+        else:
+            assert od.sdo[0x6084].raw == 1000  # safe stop 1 m/s^2 in mm/s^2
         # the PDO mapping was written (and re-enabled): TPDO1 starts with the statusword
         assert od.sdo[0x1A00][1].raw == 0x6041_0010
         assert od.sdo[0x1800][1].raw & 0x8000_0000 == 0
@@ -100,7 +103,7 @@ def test_speeds_actuals_and_trigger(bench: Bench) -> None:
     bench.bus.trigger()
     drum = bench.drives[DriveRole.SINGULATOR]
     assert wait_for(lambda: len(drum.set_points) == 2)
-    assert drum.set_points == [1000, 2000]  # one finger pitch each, rising bit 4 each
+    assert drum.set_points == [1571, 3142]  # one finger pitch each, rising bit 4 each
 
 
 def test_emcy_and_fault_then_reset(bench: Bench) -> None:
