@@ -624,7 +624,7 @@ class Cia402Drive:
                     self._transmit(tpdo, now_s=self.clock.now_s())
 
     def _on_rpdo(self, pdo_map: Any) -> None:
-        if self.nmt_state is not NmtState.OPERATIONAL:
+        if self.nmt_state is not NmtState.OPERATIONAL or not pdo_map.enabled:
             return
         for variable in pdo_map:
             # set_data runs the same write callback an SDO download does.
@@ -731,8 +731,8 @@ class Cia402Drive:
             return  # they ramp down in tick()
         self._demand_velocity = 0.0
         # A disabled drive holds its position demand on the actual position.
-        self._demand_position = float(self._position_actual)
-        self._target_position = float(self._position_actual)
+        self._demand_position = self._position_actual_exact
+        self._target_position = self._position_actual_exact
         self._following_error_since_s = None
 
     # --- the control loop ------------------------------------------------------------
@@ -978,6 +978,7 @@ class DriveHost:
             drive.attach(network)
             drive.start()
         self._ticker = asyncio.create_task(self._tick_forever(), name="cia402-ticker")
+        self._ticker.add_done_callback(_log_ticker_death)
 
     async def _tick_forever(self) -> None:
         loop = asyncio.get_running_loop()
@@ -994,12 +995,21 @@ class DriveHost:
             await asyncio.sleep(delay_s)
 
     async def close(self) -> None:
-        """Stop ticking, detach the drives, stop the reader thread and close the socket."""
-        if self._ticker is not None:
-            self._ticker.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._ticker
-            self._ticker = None
+        """Stop ticking, detach the drives, stop the reader thread and close the socket.
+
+        A ticker that died of an error (e.g. a plant port error) re-raises it here, after
+        the clean-up.
+        """
+        ticker, self._ticker = self._ticker, None
+        try:
+            if ticker is not None:
+                ticker.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await ticker
+        finally:
+            await self._disconnect()
+
+    async def _disconnect(self) -> None:
         for drive in self.drives:
             drive.detach()
         if self._notifier is not None:
@@ -1009,6 +1019,11 @@ class DriveHost:
             self.network.bus.shutdown()
             self.network.bus = None
         self.network = None
+
+
+def _log_ticker_death(task: asyncio.Task[None]) -> None:
+    if not task.cancelled() and task.exception() is not None:
+        log.error("drive ticker stopped: %r", task.exception())
 
 
 def build_rig_drives(*, plant: PlantPort, clock: Clock) -> list[Cia402Drive]:

@@ -46,7 +46,7 @@ def test_stock_clients_exchange_frames_and_the_sender_gets_no_echo(hub: HubHandl
         b.send(can.Message(arbitration_id=0x181, data=[7], is_extended_id=False))
         assert [bytes(m.data) for m in recv_all(a, count=1, timeout_s=5.0)] == [b"\x07"]
         assert [bytes(m.data) for m in recv_all(c, count=1, timeout_s=5.0)] == [b"\x07"]
-    assert hub.hub.stats.frames_delivered == 5
+    assert hub.call(lambda: hub.hub.stats.frames_delivered) == 5
 
 
 def test_frames_are_stamped_with_the_hubs_clock() -> None:
