@@ -167,8 +167,8 @@ class DriftFault(_Fault):
 class IntermittentFault(_Fault):
     kind: Literal["intermittent"]
     signal: Signal
-    open_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
-    mean_period_s: PositiveS = 0.1
+    mean_open_s: PositiveS = 0.02
+    mean_closed_s: PositiveS = 0.2
 
 
 class ModbusDelayFault(_Fault):

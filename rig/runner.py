@@ -1,0 +1,471 @@
+"""`hilrig run`: one scenario, closed loop, in real time.
+
+One asyncio process holds the plant (locked to the monotonic clock), the gateway
+emulator, the CAN hub and the three drive emulators; the production controller runs as
+a subprocess with a config that differs from ``controller/config/plant.yaml`` only in its
+endpoints (plus the scenario's explicit overrides). Plant time 0 is the instant the
+controller is up at the interfaces (its first output-image write and all three drives
+OPERATION ENABLED); until then the plant is held at t = 0.
+
+Files (ARCHITECTURE.md "Runs, files and names") are written as the run goes, so a run
+cut short leaves readable files and a ``run.json`` that says so.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, load_config, with_endpoints
+from emulators.bl20_gateway import Bl20Gateway
+from emulators.can_hub import CanHub
+from emulators.can_recorder import CanRecorder
+from emulators.cia402_drive import DriveHost, State402, build_rig_drives
+from emulators.modbus_server import Bl20ModbusServer
+from emulators.station import load_station
+from rig.clock import Clock, MonotonicClock
+from rig.errors import RigError
+from rig.fault_scheduler import FaultScheduler, FaultTargets
+from rig.locked_plant import LockedPlant
+from rig.plant import Plant, Value
+from rig.recorder import InterfaceRecorder
+from rig.scenario import Scenario, load_scenario, plant_parameters, walk_schedule
+from rig.signals import SIGNALS
+from rig.simulate import ensure_fmu
+from rig.trace import TraceRecorder
+
+DEFAULT_STATION = Path(__file__).resolve().parent.parent / "emulators" / "stations" / "default.yaml"
+# Where the controller's frame (LAH1 axis, metres) sits on the plant's x axis.
+PLANT_X_ORIGIN_M = 1.0
+CONTROLLER_START_TIMEOUT_S = 30.0
+CONTROLLER_STOP_TIMEOUT_S = 5.0
+TICK_S = 0.001
+
+
+class RunError(RigError):
+    """The run could not be set up or was cut short by the rig itself."""
+
+
+@dataclass(kw_only=True)
+class RunResult:
+    out: Path
+    complete: bool
+    reason: str
+    origin_clock_s: float | None
+    controller_exit_code: int | None
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def deep_merge(base: dict[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """``override`` merged into a copy of ``base``, mappings recursively."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def controller_config_for(
+    scenario: Scenario, *, gateway_port: int, can_host: str, can_port: int, can_channel: str
+) -> ControllerConfig:
+    """plant.yaml with the rig's endpoints and the scenario's explicit overrides."""
+    base = load_config(PACKAGED_PLANT_CONFIG)
+    if scenario.controller:
+        data = deep_merge(base.model_dump(mode="json"), scenario.controller)
+        base = ControllerConfig.model_validate(data)
+    return with_endpoints(
+        base,
+        gateway_host="127.0.0.1",
+        gateway_port=gateway_port,
+        can_interface="socketcand",
+        can_channel=can_channel,
+        can_bitrate=None,
+        can_options={"host": can_host, "port": can_port},
+    )
+
+
+def geometry_parameters(config: ControllerConfig) -> dict[str, Value]:
+    """Plant sensor and drum geometry that matches what the controller is configured
+    for: the controller's LAH1 frame origin sits at PLANT_X_ORIGIN_M on the plant's x."""
+    s = config.sensors
+    e_d_m = PLANT_X_ORIGIN_M + config.singulation.e_d_m
+    return {
+        "lah1_beams": s.lah1.beams,
+        "lah1_pitch_m": s.lah1.pitch_m,
+        "lah1_x_m": PLANT_X_ORIGIN_M + s.lah1.first_beam_m,
+        "lah1_height_m": s.lah1.height_m,
+        "lah2_beams": s.lah2.beams,
+        "lah2_pitch_m": s.lah2.pitch_m,
+        "lah2_x_m": PLANT_X_ORIGIN_M + s.lah2.first_beam_m,
+        "lah2_height_m": s.lah2.height_m,
+        "lav_beams": s.lav.beams,
+        "lav_pitch_m": s.lav.pitch_m,
+        "lav_x_m": PLANT_X_ORIGIN_M + s.lav.x_m,
+        "lav_height_m": s.lav.first_beam_m,
+        # the drum stands just downstream of E_D: a front at E_D is in the finger's reach
+        "c1_end_m": e_d_m + 0.05,
+        "c2_entry_m": e_d_m + 0.25,
+        "singulator_reach_m": 0.12,
+    }
+
+
+def truth_columns(n_objects: int) -> list[str]:
+    names = [
+        "c1_speed_cmd_m_s",
+        "c2_speed_cmd_m_s",
+        "singulator_speed_cmd_rad_s",
+        "c1_speed_m_s",
+        "c1_position_m",
+        "c1_accel_m_s2",
+        "c2_speed_m_s",
+        "platform_position_m",
+        "platform_accel_m_s2",
+        "singulator_angle_rad",
+        "singulator_transfers",
+        "lah1_leading_beam",
+        "lah1_trailing_beam",
+        "lah2_leading_beam",
+        "lah2_trailing_beam",
+        "lav_leading_beam",
+        "lav_trailing_beam",
+        *[s.fmu_variable for s in SIGNALS],
+    ]
+    for k in range(1, n_objects + 1):
+        names += [f"obj{k}_front_m", f"obj{k}_speed_m_s", f"obj{k}_slipping", f"obj{k}_on_c2"]
+    return names
+
+
+class _PlantPort:
+    """The drives' view of the plant (emulators.drive_port.PlantPort) on the locked plant;
+    the plant stays at t = 0 until the run starts."""
+
+    def __init__(self, locked: LockedPlant) -> None:
+        self.locked = locked
+
+    def advance_to(self, *, t_s: float) -> None:
+        if self.locked.started:
+            self.locked.advance_to_now()
+
+    def set_input(self, *, name: str, value: float) -> None:
+        if self.locked.started:
+            self.locked.set_inputs({name: value})
+        else:
+            self.locked.plant.set({name: value}, allow={"input"})
+
+    def get_output(self, *, name: str) -> float:
+        return float(self.locked.plant.get([name])[name])
+
+
+def _controller_command(config_path: Path) -> list[str]:
+    script = shutil.which("singulator-controller")
+    if script:
+        return [script, "--config", str(config_path)]
+    return [sys.executable, "-m", "controller.main", "--config", str(config_path)]
+
+
+class _Progress:
+    def __init__(self, *, duration_s: float, enabled: bool) -> None:
+        self.duration_s = duration_s
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self._last_print = -1.0
+
+    def show(self, *, plant_time_s: float, phase: str, extra: str = "") -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self._last_print < (0.2 if self.tty else 2.0):
+            return
+        self._last_print = now
+        width = 30
+        done = min(width, int(width * plant_time_s / self.duration_s))
+        bar = "#" * done + "." * (width - done)
+        line = f"  [{bar}] {plant_time_s:6.2f} / {self.duration_s:.2f} s  {phase} {extra}"
+        if self.tty:
+            sys.stderr.write("\r" + line.ljust(78))
+        else:
+            sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+
+    def end(self) -> None:
+        if self.enabled and self.tty:
+            sys.stderr.write("\n")
+
+
+def write_run_json(out: Path, data: dict[str, Any]) -> None:
+    partial = out / "run.json.partial"
+    partial.write_text(json.dumps(data, indent=2))
+    partial.replace(out / "run.json")
+
+
+async def run_scenario(
+    scenario: Scenario,
+    *,
+    scenario_path: Path,
+    out: Path,
+    clock: Clock | None = None,
+    progress: bool = True,
+    controller_command: Callable[[Path], list[str]] = _controller_command,
+) -> RunResult:
+    """Run ``scenario`` closed loop and write its files to ``out``. Evaluation is
+    separate (:mod:`rig.evaluate`)."""
+    clock = clock or MonotonicClock()
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("trace.parquet", "trace.arrows", "metrics.json", "report.html"):
+        (out / stale).unlink(missing_ok=True)
+    fmu_path = ensure_fmu()
+    station_path = (
+        (scenario_path.parent / scenario.station).resolve() if scenario.station else DEFAULT_STATION
+    )
+    station = load_station(station_path)
+    run_info: dict[str, Any] = {
+        "scenario": scenario.name,
+        "scenario_path": str(scenario_path),
+        "state": "starting",
+        "complete": False,
+        "origin_clock_s": None,
+        "started_wall_time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "pid": os.getpid(),
+    }
+    write_run_json(out, run_info)
+    recorder = InterfaceRecorder(out, clock_s=clock.now_s)
+    trace = TraceRecorder(out, flush_rows=250)
+    can_asc = CanRecorder(path=out / "can.asc")
+    gateway = Bl20Gateway(
+        station=station, start_at_s=clock.now_s(), on_output_change=recorder.output_change
+    )
+
+    plant: Plant | None = None
+    server: Bl20ModbusServer | None = None
+    hub: CanHub | None = None
+    drives_host: DriveHost | None = None
+    proc: asyncio.subprocess.Process | None = None
+    reason = "complete"
+    complete = False
+    exit_code: int | None = None
+    controller_log = (out / "controller.log").open("wb")
+    try:
+        # the hub and gateway first: the controller config needs their ports
+        hub = CanHub(clock=clock)
+        await hub.start()
+        hub.add_tap(can_asc)
+        hub.add_tap(recorder.can_frame)
+        # a placeholder config to learn the geometry before the plant is built
+        config = controller_config_for(
+            scenario,
+            gateway_port=1,
+            can_host=hub.url.host,
+            can_port=hub.port,
+            can_channel=hub.url.channel,
+        )
+        params = {**geometry_parameters(config), **plant_parameters(scenario)}
+        plant = Plant(fmu_path, parameters=params, inputs=scenario.inputs)
+        columns = truth_columns(len(scenario.plant.objects))
+        locked = LockedPlant(plant, clock=clock, tick_s=TICK_S, record=columns)
+        analog = [s.fmu_variable for s in SIGNALS]
+
+        def feed_now() -> None:
+            values = plant.get(analog)
+            gateway.feed(values={k: float(v) for k, v in values.items()}, at_s=clock.now_s())
+
+        def before_request(now_s: float) -> None:
+            if locked.started:
+                locked.advance_to_now()
+            feed_now()
+
+        feed_now()
+        server = Bl20ModbusServer(
+            gateway=gateway,
+            clock=clock.now_s,
+            port=0,
+            before_request=before_request,
+            recorder=recorder.modbus_event,
+        )
+        await server.start()
+        config = controller_config_for(
+            scenario,
+            gateway_port=server.port,
+            can_host=hub.url.host,
+            can_port=hub.port,
+            can_channel=hub.url.channel,
+        )
+        config_path = out / "controller.yaml"
+        config_path.write_text(yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False))
+
+        port = _PlantPort(locked)
+        drives = build_rig_drives(plant=port, clock=clock)
+        drives_host = DriveHost(bus_url=hub.url, drives=drives, clock=clock)
+        await drives_host.start()
+        by_node = {d.config.node_id: d for d in drives}
+
+        def set_plant_inputs(values: Mapping[str, Value]) -> None:
+            locked.set_inputs(values)
+
+        faults = FaultScheduler(
+            scenario.faults,
+            targets=FaultTargets(
+                gateway=gateway,
+                protocol=server.faults,
+                hub=hub,
+                bus_faults=hub.faults,
+                drives=by_node,
+                set_plant_inputs=set_plant_inputs,
+                now_s=clock.now_s,
+                seed=scenario.seed,
+            ),
+        )
+        walks = walk_schedule(scenario)
+
+        proc = await asyncio.create_subprocess_exec(
+            *controller_command(config_path),
+            stdin=asyncio.subprocess.DEVNULL,
+            stdout=controller_log,
+            stderr=controller_log,
+            start_new_session=True,
+        )
+        recorder.event("controller_started", pid=proc.pid, argv=controller_command(config_path))
+        run_info.update(state="waiting_for_controller", controller_pid=proc.pid)
+        write_run_json(out, run_info)
+        show = _Progress(duration_s=scenario.duration_s, enabled=progress)
+
+        # ---- settle: hold the plant at t = 0 until the controller is up
+        deadline_s = clock.now_s() + CONTROLLER_START_TIMEOUT_S
+        while True:
+            feed_now()
+            if proc.returncode is not None:
+                raise RunError(
+                    f"the controller exited with code {proc.returncode} before it "
+                    f"came up; see {out / 'controller.log'}"
+                )
+            enabled = all(d.state is State402.OPERATION_ENABLED for d in drives)
+            if enabled and recorder.output_writes > 0:
+                break
+            if clock.now_s() > deadline_s:
+                raise RunError(
+                    f"the controller did not come up within {CONTROLLER_START_TIMEOUT_S:.0f} s "
+                    f"(drives: {[d.state.name for d in drives]}, output writes: "
+                    f"{recorder.output_writes}); see {out / 'controller.log'}"
+                )
+            show.show(plant_time_s=0.0, phase="waiting for the controller")
+            await asyncio.sleep(0.01)
+
+        locked.start()
+        run_info.update(state="running", origin_clock_s=clock.now_s() - plant.time_s)
+        write_run_json(out, run_info)
+        recorder.event("origin", plant_time_s=0.0)
+
+        def on_row(row: dict[str, Value]) -> None:
+            trace.append(row)
+            gateway.feed(
+                values={n: float(row[n]) for n in analog},
+                at_s=float(row["rig_time_s"]) + run_info["origin_clock_s"],
+            )
+            faults.poll(float(row["plant_time_s"]))
+            while walks and walks[0][0] <= float(row["plant_time_s"]):
+                plant.set(walks.pop(0)[1], allow={"input"})
+
+        locked.on_row = on_row
+        stop = asyncio.Event()
+        ticker = asyncio.create_task(locked.run_ticker(stop, until_s=scenario.duration_s))
+        try:
+            while not ticker.done():
+                if proc.returncode is not None:
+                    reason = f"controller exited early with code {proc.returncode}"
+                    break
+                show.show(
+                    plant_time_s=plant.time_s, phase="running", extra=f"polls {recorder.requests}"
+                )
+                await asyncio.sleep(0.05)
+        finally:
+            stop.set()
+            await ticker  # re-raises a plant error
+        show.end()
+        complete = reason == "complete"
+        for entry in faults.log:
+            recorder.event(
+                "fault",
+                index=entry.index,
+                fault=entry.kind,
+                action=entry.action,
+                plant_time_s=entry.plant_time_s,
+                detail=entry.detail,
+            )
+        run_info["health"] = locked.health.summary()
+        run_info["drive_tick_overruns"] = drives_host.tick_overruns
+        run_info["hub"] = {
+            "frames_delivered": hub.stats.frames_delivered,
+            "frames_dropped": hub.stats.frames_dropped,
+        }
+    except (KeyboardInterrupt, asyncio.CancelledError):
+        reason = "interrupted"
+        raise
+    except RigError as exc:
+        reason = str(exc)
+        raise
+    finally:
+        exit_code = await _stop_controller(proc)
+        for closer in (
+            drives_host.close() if drives_host else None,
+            server.stop() if server else None,
+            hub.close() if hub else None,
+        ):
+            if closer is not None:
+                with contextlib.suppress(Exception):
+                    await closer
+        can_asc.close()
+        recorder.close()
+        trace.close()
+        controller_log.close()
+        if plant is not None:
+            plant.close()
+        run_info.update(
+            state="complete" if complete else "cut_short",
+            complete=complete,
+            reason=reason,
+            controller_exit_code=exit_code,
+            ended_wall_time=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        )
+        write_run_json(out, run_info)
+    return RunResult(
+        out=out,
+        complete=complete,
+        reason=reason,
+        origin_clock_s=run_info["origin_clock_s"],
+        controller_exit_code=exit_code,
+    )
+
+
+async def _stop_controller(proc: asyncio.subprocess.Process | None) -> int | None:
+    """SIGTERM the controller we started (by its PID), then SIGKILL if it lingers."""
+    if proc is None:
+        return None
+    if proc.returncode is None:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGTERM)
+        try:
+            await asyncio.wait_for(proc.wait(), timeout=CONTROLLER_STOP_TIMEOUT_S)
+        except TimeoutError:
+            with contextlib.suppress(ProcessLookupError):
+                proc.kill()
+            await proc.wait()
+    return proc.returncode
+
+
+def run_file(path: Path, *, out: Path, progress: bool = True) -> RunResult:
+    """Load and run a scenario file (blocking)."""
+    scenario = load_scenario(path)
+    return asyncio.run(run_scenario(scenario, scenario_path=Path(path), out=out, progress=progress))
