@@ -23,9 +23,10 @@ The object dictionary is built here in code (no EDS file to keep in step): it is
 single declaration of that mapping.  The TPDOs carry an event timer because
 BaseNode402 otherwise falls back to SDO or times out (HARDWARE.md pitfalls).
 
-The trigger (singulator): one new set-point of one finger pitch, i.e. target position
-+= pitch and controlword 0x001F (enable operation + bit 4 new set-point); bit 4 drops
-back to 0x000F with the next frame so that every trigger is a rising edge.
+The trigger (singulator): one new set-point of one finger pitch: a frame with target
+position += pitch and controlword 0x000F, then the same with 0x001F (bit 4 new
+set-point rising: that frame is the trigger instant); bit 4 drops back to 0x000F with
+the next poll's frame.
 
 Library seams: canopen's BaseNode402 state changes block (polling loops with their own
 ``time.monotonic`` timeouts); they are only used at start-up and recovery, never inside
@@ -92,8 +93,11 @@ def _pdo_records(
     com.add_member(_var("Highest sub-index", com_index, 0, datatypes.UNSIGNED8, 5, access="ro"))
     com.add_member(_var("COB-ID", com_index, 1, datatypes.UNSIGNED32, cob_id))
     com.add_member(_var("Transmission type", com_index, 2, datatypes.UNSIGNED8, 255))
-    com.add_member(_var("Inhibit time", com_index, 3, datatypes.UNSIGNED16, 0))
-    com.add_member(_var("Event timer", com_index, 5, datatypes.UNSIGNED16, event_timer_ms))
+    if com_index >= 0x1800:
+        # TPDOs only: RPDO communication records often stop at sub-index 2 (CiA 301
+        # makes 3 and 5 optional there), and writing them aborts.
+        com.add_member(_var("Inhibit time", com_index, 3, datatypes.UNSIGNED16, 0))
+        com.add_member(_var("Event timer", com_index, 5, datatypes.UNSIGNED16, event_timer_ms))
     od.add_object(com)
     mapping = ODRecord(f"PDO mapping 0x{map_index:04X}", map_index)
     mapping.add_member(
@@ -254,8 +258,8 @@ class DriveBus:
         """Configure and enable every drive (blocking, start-up only).
 
         NMT pre-operational, heartbeat producer time, PDO mapping (if configured), mode
-        of operation and (conveyors) profile acceleration/deceleration by SDO; NMT operational; then the CiA 402
-        state machine to OPERATION ENABLED.
+        of operation and (conveyors) profile acceleration/deceleration by SDO; NMT
+        operational; then the CiA 402 state machine to OPERATION ENABLED.
         """
         cfg = self._config
         decel_mm_s2 = round(cfg.safe_stop_decel_m_s2 * 1000)
@@ -332,11 +336,13 @@ class DriveBus:
         """One finger pitch: target position += pitch with a rising new-set-point bit."""
         drum = self._drives[DriveRole.SINGULATOR]
         rpdo = drum.node.rpdo[1]
-        if drum.set_point_high:
-            rpdo["Controlword"].raw = CW_ENABLE_OPERATION
-            self._transmit(drum)
+        # Two frames: the new target with bit 4 low, then bit 4 rising.  A drive may
+        # apply a PDO's objects in mapping order (the rig's emulator does), so the edge
+        # must not arrive in the same frame as the target it refers to.
         drum.target += self._pitch
         rpdo["Target position"].raw = drum.target
+        rpdo["Controlword"].raw = CW_ENABLE_OPERATION
+        self._transmit(drum)
         rpdo["Controlword"].raw = CW_ENABLE_OPERATION | CW_NEW_SET_POINT
         self._transmit(drum)
         drum.set_point_high = True
@@ -357,13 +363,26 @@ class DriveBus:
         heartbeat_ok = heartbeat_at is not None and (
             now_s - heartbeat_at <= self._config.heartbeat_timeout_s
         )
-        velocity = 0.0 if role is DriveRole.SINGULATOR else values.get(0x606C, 0) / 1000.0
+        if role is DriveRole.SINGULATOR:
+            # The drum's units are not metres: its actual values stay in counts
+            # (singulator_position_counts); here only its health matters.
+            velocity, position = 0.0, 0.0
+        else:
+            velocity, position = values.get(0x606C, 0) / 1000.0, values.get(0x6064, 0) / 1e6
         return DriveActuals(
             velocity_m_s=velocity,
-            position_m=values.get(0x6064, 0) / 1e6,
+            position_m=position,
             fault=fault,
             heartbeat_ok=heartbeat_ok,
         )
+
+    def singulator_position_counts(self) -> int:
+        """The drum's position actual (0x6064) in its own position units."""
+        return int(self._drives[DriveRole.SINGULATOR].node.tpdo_values.get(0x6064, 0))
+
+    def singulator_target_counts(self) -> int:
+        """The drum's last commanded target position (0x607A) in its position units."""
+        return self._drives[DriveRole.SINGULATOR].target
 
     def reset_faults(self) -> None:
         """Fault reset (controlword bit 7 rising) and re-enable every drive.
