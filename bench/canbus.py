@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import statistics
 import struct
@@ -249,6 +250,7 @@ def hub_round_trip(*, port: int, count: int) -> list[int]:
 
 
 def _role_receive(port: int, count: int) -> int:
+    logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
     bus = _socketcand(port)
     try:
         time.sleep(0.3)
@@ -282,6 +284,9 @@ def main() -> int:
     if args.role == "receive":
         return _role_receive(args.port, args.count)
 
+    # python-can's socketcand client logs a WARNING whenever one recv() ends inside a
+    # frame ("Got incomplete message"), which TCP does all the time under load.
+    logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
     print(f"CAN bus benchmark on {os.cpu_count()} CPUs (python-can {can.__version__})")
     v_lat = virtual_one_way(count=LATENCY_FRAMES, rate_hz=LATENCY_RATE_HZ)
     v_lat_stats = _percentiles_us(v_lat.pop("lat"))  # type: ignore[arg-type]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import logging
 import signal
 import sys
 from pathlib import Path
@@ -127,6 +128,10 @@ def run_drives(args: argparse.Namespace) -> int:
     unknown = wanted - {config.node_id for config in RIG_DRIVES}
     if unknown or not configs:
         raise CanCliError(f"--nodes: the rig has nodes 1, 2, 3; got {args.nodes!r}")
+
+    # python-can's socketcand client logs a WARNING whenever one recv() ends inside a
+    # frame ("Got incomplete message"), which is ordinary TCP behaviour under load.
+    logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
     async def main() -> None:
         clock = MonotonicClock()
