@@ -1,0 +1,176 @@
+"""The controller's gateway side against the rig's BL20-PG-EN emulator (``hilrig
+gateway``, another process on 127.0.0.1): the station map, scaling and diagnostics of
+plant.yaml must read the emulated default station correctly."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from pymodbus.client import ModbusTcpClient
+
+from controller.config import GatewayConfig
+from controller.errors import GatewayError
+from controller.modbus_io import GatewayClient
+from controller.scaling import ChannelStatus
+from controller.station import StationReading, decode_image
+from tests.controller.helpers import plant_config
+
+REPO = Path(__file__).resolve().parents[2]
+STATION = REPO / "emulators" / "stations" / "default.yaml"
+# Process start-up and the module's 20 Hz input filter settling on a loaded machine.
+SETTLE_S = 15.0
+
+
+class EmulatedGateway:
+    """``hilrig gateway`` on a free loopback port with static signals."""
+
+    def __init__(self, signals: dict[str, float]) -> None:
+        args = [
+            sys.executable,
+            "-m",
+            "rig.cli",
+            "gateway",
+            "--station",
+            str(STATION),
+            "--port",
+            "0",
+        ]
+        for name, value in signals.items():
+            args += ["--set", f"{name}={value}"]
+        self.process = subprocess.Popen(
+            args,
+            cwd=REPO,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        line: list[str] = []
+        assert self.process.stdout is not None
+        stdout = self.process.stdout
+        reader = threading.Thread(target=lambda: line.append(stdout.readline()))
+        reader.start()
+        reader.join(SETTLE_S)
+        match = re.search(r"on 127\.0\.0\.1:(\d+)", line[0] if line else "")
+        if match is None:
+            self.stop()
+            raise AssertionError(f"gateway emulator did not start: {line}")
+        self.port = int(match.group(1))
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+        try:
+            self.process.communicate(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.communicate(timeout=10.0)
+
+
+def lah_mA(beam: int) -> float:
+    return 4.0 + 16.0 * beam / 120
+
+
+@pytest.fixture
+def gateway(request: pytest.FixtureRequest) -> Iterator[EmulatedGateway]:
+    emulated = EmulatedGateway(request.param)
+    try:
+        yield emulated
+    finally:
+        emulated.stop()
+
+
+def settled_reading(port: int, predicate: object) -> StationReading:
+    cfg = plant_config()
+    gw = GatewayConfig.model_validate(
+        {**cfg.gateway.model_dump(), "host": "127.0.0.1", "port": port, "request_timeout_s": 1.0}
+    )
+    client = GatewayClient(gateway=gw, station=cfg.station)
+    reading = None
+    try:
+        deadline = time.monotonic() + SETTLE_S
+        while time.monotonic() < deadline:
+            try:
+                image = client.read_inputs(now_s=time.monotonic())
+            except GatewayError:
+                time.sleep(0.1)
+                continue
+            reading = decode_image(image=image, station=cfg.station, sensors=cfg.sensors)
+            if callable(predicate) and predicate(reading):
+                return reading
+            time.sleep(0.05)
+    finally:
+        client.close()
+    raise AssertionError(f"reading did not settle: {reading}")
+
+
+@pytest.mark.parametrize(
+    "gateway",
+    [
+        {
+            "lah1_leading_mA": lah_mA(60),
+            "lah1_trailing_mA": lah_mA(11),
+            "lah2_leading_mA": 4.0,
+            "lah2_trailing_mA": 4.0,
+            "lav_leading_V": 5.0,
+            "lav_trailing_V": 10.0 / 128,
+        }
+    ],
+    indirect=True,
+)
+def test_default_station_reads_as_the_plant_config_expects(gateway: EmulatedGateway) -> None:
+    reading = settled_reading(
+        gateway.port,
+        lambda r: (
+            r.lah1 is not None
+            and r.channels["lah1_leading"].beam == 60
+            and r.channels["lah1_trailing"].beam == 11
+            and r.lav_last_beam == 64
+        ),
+    )
+    assert reading.faults == ()
+    assert reading.status_word == 0
+    assert reading.lah1 is not None
+    assert reading.lah1.leading_m == pytest.approx(59 * 0.005)
+    assert reading.lah1.trailing_m == pytest.approx(10 * 0.005)
+    assert reading.lah2 is not None
+    assert not reading.lah2.occupied
+    assert (reading.lav_first_beam, reading.lav_last_beam) == (1, 64)
+    # the output word lands in the output image at 0x0800
+    cfg = plant_config()
+    gw = GatewayConfig.model_validate(
+        {
+            **cfg.gateway.model_dump(),
+            "host": "127.0.0.1",
+            "port": gateway.port,
+            "request_timeout_s": 1.0,
+        }
+    )
+    client = GatewayClient(gateway=gw, station=cfg.station)
+    try:
+        client.write_outputs(now_s=0.0, word=0b0101)
+    finally:
+        client.close()
+    check = ModbusTcpClient("127.0.0.1", port=gateway.port, timeout=1.0)
+    try:
+        assert check.connect()
+        assert check.read_holding_registers(0x0800, count=1).registers == [0b0101]
+    finally:
+        check.close()
+
+
+@pytest.mark.parametrize("gateway", [{"lah2_leading_mA": 1.0}], indirect=True)
+def test_wire_break_on_the_emulator_is_a_sensor_fault(gateway: EmulatedGateway) -> None:
+    reading = settled_reading(
+        gateway.port,
+        lambda r: r.channels["lah2_leading"].status is ChannelStatus.WIRE_BREAK,
+    )
+    assert any(f.startswith("lah2_leading: wire-break") for f in reading.faults)
+    assert reading.lah2 is None
