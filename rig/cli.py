@@ -17,6 +17,7 @@ from rig.errors import RigError
 SUBCOMMAND_MODULES: tuple[str, ...] = (
     "rig.cli_fmu",
     "rig.cli_plant",
+    "rig.cli_run",
     "emulators.cli_gateway",
     "emulators.cli_canbus",
 )

@@ -82,7 +82,8 @@ class PlatformSpec(_Strict):
 
 class SingulatorSpec(_Strict):
     fingers: int = Field(default=4, ge=1)
-    reach_m: NonNegative = 0.06
+    # None: derived from the controller's E_D (rig.runner.geometry_parameters)
+    reach_m: NonNegative | None = None
 
 
 class PlantSpec(_Strict):
@@ -91,8 +92,9 @@ class PlantSpec(_Strict):
     c2: ConveyorSpec = ConveyorSpec()
     platform: PlatformSpec = PlatformSpec()
     singulator: SingulatorSpec = SingulatorSpec()
-    c1_end_m: float = 3.0
-    c2_entry_m: float = 3.2
+    # None: the drum stands just downstream of the controller's E_D (geometry_parameters)
+    c1_end_m: float | None = None
+    c2_entry_m: float | None = None
     objects: tuple[ObjectSpec, ...] = Field(default=(), max_length=MAX_OBJECTS)
     # raw FMU parameters (docs/plant.md), applied last: for what the fields above lack
     parameters: dict[str, float | int | bool] = Field(default_factory=dict)
@@ -394,11 +396,15 @@ def plant_parameters(scenario: Scenario) -> dict[str, float | int | bool]:
         "platform_spring_N_m": plant.platform.spring_N_m,
         "platform_x0_m": plant.platform.x0_m,
         "singulator_fingers": plant.singulator.fingers,
-        "singulator_reach_m": plant.singulator.reach_m,
-        "c1_end_m": plant.c1_end_m,
-        "c2_entry_m": plant.c2_entry_m,
         "n_objects": len(plant.objects),
     }
+    for name, value in (
+        ("singulator_reach_m", plant.singulator.reach_m),
+        ("c1_end_m", plant.c1_end_m),
+        ("c2_entry_m", plant.c2_entry_m),
+    ):
+        if value is not None:
+            params[name] = value
     front_m = 0.0
     previous_length_m = 0.0
     for k, obj in enumerate(plant.objects, start=1):

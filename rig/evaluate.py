@@ -1,0 +1,481 @@
+"""Evaluate a recorded run: metrics from the interface traffic and the plant truth, then
+each expectation's verdict. Reads only the run's files, so `hilrig report DIR` can redo
+it; never reads the controller's own log.
+
+Where each figure comes from:
+- slip alarm, sensor fault, safe-state lamp: the output image (``outputs.jsonl``, the
+  gateway's record of every output change) at the bits named in the controller's config;
+- triggers: the singulator drive's controlword frames on the bus (``can.jsonl``): RPDO1
+  of the drum's node or an SDO download to 0x6040, new-set-point bit 4 rising;
+- slips, positions, presentations: the plant truth (``trace.parquet``);
+- the poll period: the input-image reads arriving at the gateway (``modbus.jsonl``).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.config import ControllerConfig, load_config
+from rig import metrics as m
+from rig.recorder import read_jsonl
+from rig.runner import PLANT_X_ORIGIN_M, geometry_parameters
+from rig.scenario import (
+    AllPresented,
+    CycleTime,
+    Expectation,
+    NoFalseSlipAlarm,
+    RealTime,
+    Recovery,
+    SafeState,
+    Scenario,
+    SensorFault,
+    SlipDetected,
+    TriggerError,
+)
+from rig.trace import recover
+
+# The rig's own real-time bound: beyond it no figure of the run is trustworthy. 5 ms at
+# p99 is an eighth of the 40 ms poll; 50 ms max is more than a whole poll late once.
+RIG_LAG_P99_BOUND_S = 0.005
+RIG_LAG_MAX_BOUND_S = 0.050
+# True slips shorter than this cannot show in 40 ms polls and are not counted as events.
+MIN_SLIP_EVENT_S = 0.04
+NEW_SET_POINT = 0x0010
+
+
+@dataclass(kw_only=True)
+class RunData:
+    out: Path
+    run: dict[str, Any]
+    config: ControllerConfig
+    trace: dict[str, np.ndarray]
+    complete: bool
+    modbus: list[dict[str, Any]]
+    outputs: list[dict[str, Any]]
+    can: list[dict[str, Any]]
+    events: list[dict[str, Any]]
+
+    def t(self, clock_s: float) -> float:
+        return clock_s - float(self.run["origin_clock_s"])
+
+
+def load_run(out: Path) -> RunData:
+    out = Path(out)
+    run = json.loads((out / "run.json").read_text())
+    if run.get("origin_clock_s") is None:
+        raise FileNotFoundError(
+            f"{out}: the run never started (see run.json: {run.get('reason', run.get('state'))})"
+        )
+    config = load_config(out / "controller.yaml")
+    recovered = recover(out)
+    trace = {
+        name: recovered.table.column(name).to_numpy(zero_copy_only=False)
+        for name in recovered.table.column_names
+    }
+    return RunData(
+        out=out,
+        run=run,
+        config=config,
+        trace=trace,
+        complete=bool(run.get("complete")) and recovered.complete,
+        modbus=read_jsonl(out / "modbus.jsonl"),
+        outputs=read_jsonl(out / "outputs.jsonl"),
+        can=read_jsonl(out / "can.jsonl"),
+        events=read_jsonl(out / "events.jsonl"),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Verdict:
+    requirement: str
+    limit: str
+    measured: str
+    passed: bool
+    why: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "requirement": self.requirement,
+            "limit": self.limit,
+            "measured": self.measured,
+            "passed": self.passed,
+            "why": self.why,
+        }
+
+
+@dataclass(kw_only=True)
+class Evaluation:
+    metrics: dict[str, Any] = field(default_factory=dict)
+    verdicts: list[Verdict] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(v.passed for v in self.verdicts)
+
+
+# ---------------------------------------------------------------- interface signals
+
+
+def output_bit(data: RunData, bit: int | None) -> list[tuple[float, bool]]:
+    """Changes of one bit of the output image as (plant time, value)."""
+    if bit is None:
+        return []
+    channel = bit % 4  # the station's DO slot carries bits 0..3 of the output word
+    return [
+        (data.t(o["clock_s"]), bool(o["value"])) for o in data.outputs if o["channel"] == channel
+    ]
+
+
+def controlwords(data: RunData, node_id: int) -> list[tuple[float, int]]:
+    """(plant time, controlword) sent to ``node_id``: RPDO1 and SDO writes of 0x6040."""
+    out = []
+    for f in data.can:
+        raw = bytes.fromhex(f["data"])
+        if f["id"] == 0x200 + node_id and len(raw) >= 2:
+            out.append((data.t(f["clock_s"]), struct.unpack_from("<H", raw)[0]))
+        elif (
+            f["id"] == 0x600 + node_id
+            and len(raw) == 8
+            and raw[0] in (0x2B, 0x23)
+            and raw[1:4] == b"\x40\x60\x00"
+        ):
+            out.append((data.t(f["clock_s"]), struct.unpack_from("<H", raw, 4)[0]))
+    return out
+
+
+def trigger_instants(data: RunData) -> list[float]:
+    """Instants of the new-set-point bit rising in the drum's controlword."""
+    out = []
+    previous = 0
+    for at_s, word in controlwords(data, data.config.can.singulator_node_id):
+        if word & NEW_SET_POINT and not previous & NEW_SET_POINT:
+            out.append(at_s)
+        previous = word
+    return out
+
+
+def poll_instants(data: RunData) -> list[float]:
+    start = data.config.station.input_start_register
+    return [
+        data.t(e["clock_s"])
+        for e in data.modbus
+        if e.get("kind") == "request"
+        and e.get("function_code") in (3, 4)
+        and e.get("address") == start
+    ]
+
+
+# ---------------------------------------------------------------- metrics
+
+
+def _stats(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"n": 0, "p50": None, "p95": None, "p99": None, "max": None, "mean": None}
+    arr = np.asarray(values, dtype=float)
+    return {
+        "n": len(values),
+        "p50": float(np.percentile(arr, 50)),
+        "p95": float(np.percentile(arr, 95)),
+        "p99": float(np.percentile(arr, 99)),
+        "max": float(arr.max()),
+        "mean": float(arr.mean()),
+    }
+
+
+def true_slips(data: RunData, scenario: Scenario) -> list[tuple[int, m.Interval]]:
+    """Slip intervals of each object in truth, while it is on C1 in front of the sensors
+    and not held against the drum (there the belt slides under it by design)."""
+    t = data.trace["plant_time_s"]
+    geometry = geometry_parameters(data.config)
+    end_m = float(scenario.plant.parameters.get("c1_end_m", geometry["c1_end_m"]))
+    out = []
+    for k in range(1, len(scenario.plant.objects) + 1):
+        front = data.trace[f"obj{k}_front_m"]
+        held = front >= end_m - 1e-9
+        on_c2 = data.trace[f"obj{k}_on_c2"].astype(bool)
+        flags = data.trace[f"obj{k}_slipping"].astype(bool) & ~held & ~on_c2
+        for iv in m.runs(t, flags):
+            if iv.duration_s >= MIN_SLIP_EVENT_S:
+                out.append((k, iv))
+    return out
+
+
+def compute(data: RunData, scenario: Scenario) -> dict[str, Any]:
+    cfg = data.config
+    t = data.trace["plant_time_s"]
+    hold_s = next((e.hold_s for e in scenario.expect if isinstance(e, NoFalseSlipAlarm)), 0.5)
+    alarm = output_bit(data, cfg.station.slip_alarm_bit)
+    slips = true_slips(data, scenario)
+    detections = m.slip_detections([iv for _, iv in slips], alarm, hold_s=hold_s)
+    false = m.false_alarms([iv for _, iv in slips], alarm, hold_s=hold_s)
+    target_m = PLANT_X_ORIGIN_M + cfg.singulation.e_d_m
+    triggers = trigger_instants(data)
+    trigger_errors = []
+    n_obj = len(scenario.plant.objects)
+    for at_s in triggers:
+        fronts = []
+        for k in range(1, n_obj + 1):
+            idx = min(int(np.searchsorted(t, at_s)), len(t) - 1)
+            if not bool(data.trace[f"obj{k}_on_c2"][idx]):
+                fronts.append(m.interpolate(t, data.trace[f"obj{k}_front_m"], at_s))
+        if fronts:
+            trigger_errors.append(max(fronts) - target_m)
+    transfers = data.trace.get("singulator_transfers", np.zeros_like(t))
+    presented = [float(t[i]) for i in np.flatnonzero(np.diff(transfers) > 0) + 1]
+    cycles = m.cycle_times(presented)
+    safe = output_bit(data, cfg.station.safe_state_bit)
+    sensor = output_bit(data, cfg.station.sensor_fault_bit)
+    fault_on = [
+        e["plant_time_s"]
+        for e in data.events
+        if e.get("event") == "fault" and e.get("action") == "on"
+    ]
+    fault_off = [
+        e["plant_time_s"]
+        for e in data.events
+        if e.get("event") == "fault" and e.get("action") == "off"
+    ]
+    first_fault = min(fault_on) if fault_on else None
+    safe_at = (
+        m.first_at_or_after(m.rising_edges(safe), first_fault) if first_fault is not None else None
+    )
+    sensor_at = (
+        m.first_at_or_after(m.rising_edges(sensor), first_fault)
+        if first_fault is not None
+        else None
+    )
+    last_off = max(fault_off) if fault_off else None
+    if last_off is None and safe_at is not None and fault_on:
+        # a fault with no duration that ends by itself (a reboot, a trip): recover after it
+        last_off = safe_at
+    recovered_at = (
+        m.first_at_or_after(m.falling_edges(safe), last_off) if last_off is not None else None
+    )
+    polls = poll_instants(data)
+    periods = m.cycle_times(polls)
+    responses = [
+        e["answered_clock_s"] - e["clock_s"]
+        for e in data.modbus
+        if e.get("kind") == "request" and "answered_clock_s" in e
+    ]
+    health = data.run.get("health", {})
+    return {
+        "scenario": scenario.name,
+        "complete": data.complete,
+        "duration_s": float(t[-1]) if len(t) else 0.0,
+        "slip_events": [
+            {
+                "object": k,
+                "onset_s": d.onset_s,
+                "end_s": d.end_s,
+                "alarm_at_s": d.alarm_at_s,
+                "latency_s": d.latency_s,
+            }
+            for (k, _), d in zip(slips, detections, strict=True)
+        ],
+        "slip_detection_latency_s": [d.latency_s for d in detections],
+        "false_slip_alarms": len(false),
+        "false_slip_alarm_at_s": false,
+        "triggers_at_s": triggers,
+        "trigger_target_m": target_m,
+        "trigger_error_m": trigger_errors,
+        "trigger_error_abs_m": _stats([abs(e) for e in trigger_errors]),
+        "presentations_at_s": presented,
+        "presented": len(presented),
+        "cycle_times_s": cycles,
+        "cycle_time_error_s": [c - scenario_cycle(scenario, cfg) for c in cycles],
+        "first_fault_s": first_fault,
+        "safe_state_at_s": safe_at,
+        "safe_state_latency_s": None
+        if safe_at is None or first_fault is None
+        else safe_at - first_fault,
+        "sensor_fault_latency_s": None
+        if sensor_at is None or first_fault is None
+        else sensor_at - first_fault,
+        "recovered_at_s": recovered_at,
+        "recovery_s": None if recovered_at is None or last_off is None else recovered_at - last_off,
+        "real_time": {
+            **health,
+            "poll_period_s": _stats(periods),
+            "gateway_response_s": _stats(responses),
+            "drive_tick_overruns": data.run.get("drive_tick_overruns"),
+        },
+    }
+
+
+def scenario_cycle(scenario: Scenario, cfg: ControllerConfig) -> float:
+    target = next((e.target_s for e in scenario.expect if isinstance(e, CycleTime)), None)
+    return target if target is not None else cfg.singulation.cycle_s
+
+
+# ---------------------------------------------------------------- verdicts
+
+
+def _fmt(value: float | None, unit: str, scale: float = 1.0) -> str:
+    return "n/a" if value is None else f"{value * scale:.3g} {unit}"
+
+
+def verdict(expectation: Expectation, metrics: dict[str, Any]) -> Verdict:
+    e = expectation
+    if isinstance(e, SlipDetected):
+        events = [
+            ev for ev in metrics["slip_events"] if e.objects is None or ev["object"] in e.objects
+        ]
+        lat = [ev["latency_s"] for ev in events]
+        missed = sum(1 for x in lat if x is None)
+        worst = max((x for x in lat if x is not None), default=None)
+        ok = bool(events) and missed == 0 and worst is not None and worst <= e.within_s
+        measured = (
+            f"{len(events)} slip(s), {missed} missed, worst {_fmt(worst, 'ms', 1e3)}"
+            if events
+            else "no slip happened in truth"
+        )
+        return Verdict(
+            requirement="slip detected",
+            limit=f"<= {e.within_s * 1e3:.0f} ms",
+            measured=measured,
+            passed=ok,
+            why=e.why,
+        )
+    if isinstance(e, NoFalseSlipAlarm):
+        n = metrics["false_slip_alarms"]
+        return Verdict(
+            requirement="no false slip alarm", limit="0", measured=str(n), passed=n == 0, why=e.why
+        )
+    if isinstance(e, TriggerError):
+        stats = metrics["trigger_error_abs_m"]
+        ok = stats["n"] > 0
+        parts = []
+        if e.p95_m is not None:
+            ok = ok and stats["p95"] is not None and stats["p95"] <= e.p95_m
+            parts.append(f"p95 <= {e.p95_m * 1e3:.1f} mm")
+        if e.max_m is not None:
+            ok = ok and stats["max"] is not None and stats["max"] <= e.max_m
+            parts.append(f"max <= {e.max_m * 1e3:.1f} mm")
+        measured = (
+            f"n {stats['n']}, p95 {_fmt(stats['p95'], 'mm', 1e3)}, "
+            f"max {_fmt(stats['max'], 'mm', 1e3)}"
+        )
+        return Verdict(
+            requirement="trigger error",
+            limit=", ".join(parts),
+            measured=measured,
+            passed=ok,
+            why=e.why,
+        )
+    if isinstance(e, CycleTime):
+        errors = [abs(x) for x in metrics["cycle_time_error_s"]]
+        worst = max(errors, default=None)
+        ok = worst is not None and worst <= e.max_error_s
+        return Verdict(
+            requirement=f"cycle time {e.target_s:g} s",
+            limit=f"|error| <= {e.max_error_s * 1e3:.0f} ms",
+            measured=f"{len(errors)} cycles, worst {_fmt(worst, 'ms', 1e3)}",
+            passed=ok,
+            why=e.why,
+        )
+    if isinstance(e, AllPresented):
+        n = metrics["presented"]
+        return Verdict(
+            requirement="objects presented",
+            limit=f">= {e.count}",
+            measured=str(n),
+            passed=n >= e.count,
+            why=e.why,
+        )
+    if isinstance(e, SafeState | SensorFault | Recovery):
+        key, name = {
+            SafeState: ("safe_state_latency_s", "safe state reached"),
+            SensorFault: ("sensor_fault_latency_s", "sensor fault raised"),
+            Recovery: ("recovery_s", "recovered"),
+        }[type(e)]
+        value = metrics[key]
+        return Verdict(
+            requirement=name,
+            limit=f"<= {e.within_s * 1e3:.0f} ms",
+            measured=_fmt(value, "ms", 1e3),
+            passed=value is not None and value <= e.within_s,
+            why=e.why,
+        )
+    assert isinstance(e, RealTime)
+    rt = metrics["real_time"]
+    lag = rt.get("plant_lag_p99_s")
+    period = rt["poll_period_s"]
+    target = None
+    period_error = None
+    if period["p99"] is not None:
+        target = period["p50"]
+        period_error = abs(period["p99"] - target)
+    ok = (
+        lag is not None
+        and lag <= e.max_plant_lag_s
+        and period_error is not None
+        and period_error <= e.max_poll_period_error_s
+    )
+    return Verdict(
+        requirement="real time",
+        limit=f"plant lag p99 <= {e.max_plant_lag_s * 1e3:.1f} ms, poll period "
+        f"p99 within {e.max_poll_period_error_s * 1e3:.0f} ms of p50",
+        measured=f"lag p99 {_fmt(lag, 'ms', 1e3)}, poll p50 "
+        f"{_fmt(target, 'ms', 1e3)} p99 {_fmt(period['p99'], 'ms', 1e3)}",
+        passed=ok,
+        why=e.why,
+    )
+
+
+def rig_verdicts(metrics: dict[str, Any], data: RunData) -> list[Verdict]:
+    """What every run must show before any of its figures count."""
+    rt = metrics["real_time"]
+    lag_p99, lag_max = rt.get("plant_lag_p99_s"), rt.get("plant_lag_max_s")
+    ok = (
+        lag_p99 is not None
+        and lag_max is not None
+        and lag_p99 <= RIG_LAG_P99_BOUND_S
+        and lag_max <= RIG_LAG_MAX_BOUND_S
+    )
+    out = [
+        Verdict(
+            requirement="rig kept real time",
+            limit=f"plant lag p99 <= {RIG_LAG_P99_BOUND_S * 1e3:.0f} ms, "
+            f"max <= {RIG_LAG_MAX_BOUND_S * 1e3:.0f} ms",
+            measured=f"p99 {_fmt(lag_p99, 'ms', 1e3)}, max {_fmt(lag_max, 'ms', 1e3)}",
+            passed=ok,
+            why="beyond this bound the rig cannot stand behind the run's numbers",
+        )
+    ]
+    out.append(
+        Verdict(
+            requirement="run complete",
+            limit="ran to its end",
+            measured="complete" if data.complete else f"cut short: {data.run.get('reason')}",
+            passed=data.complete,
+        )
+    )
+    return out
+
+
+def evaluate(out: Path, scenario: Scenario) -> Evaluation:
+    data = load_run(out)
+    metrics = compute(data, scenario)
+    verdicts = rig_verdicts(metrics, data) + [verdict(e, metrics) for e in scenario.expect]
+    return Evaluation(metrics=metrics, verdicts=verdicts)
+
+
+def write_metrics(out: Path, scenario: Scenario, evaluation: Evaluation) -> Path:
+    path = Path(out) / "metrics.json"
+    doc = {
+        "scenario": scenario.name,
+        "passed": evaluation.passed,
+        "expectations": [v.as_dict() for v in evaluation.verdicts],
+        **evaluation.metrics,
+    }
+    partial = path.with_suffix(".json.partial")
+    partial.write_text(json.dumps(doc, indent=2, default=float))
+    partial.replace(path)
+    return path
