@@ -43,8 +43,13 @@ HARD_LIMIT_S = 85.0
 STARTED_AT_S = time.monotonic()
 
 
+def _remaining_s() -> float:
+    """Seconds left of the whole run's budget; every wait below is capped by it."""
+    return max(0.0, HARD_LIMIT_S - (time.monotonic() - STARTED_AT_S))
+
+
 def _check_budget() -> None:
-    if time.monotonic() - STARTED_AT_S > HARD_LIMIT_S:
+    if _remaining_s() <= 0.0:
         raise SystemExit(f"benchmark exceeded its {HARD_LIMIT_S} s budget")
 
 
@@ -84,7 +89,7 @@ def _receive(bus: can.BusABC, *, count: int, timeout_s: float) -> dict[str, obje
     """Receive ``count`` stamped frames; latency from the low 32 bits of monotonic_ns."""
     latencies_ns: list[int] = []
     first_s = last_s = 0.0
-    deadline_s = time.monotonic() + timeout_s
+    deadline_s = time.monotonic() + min(timeout_s, _remaining_s())
     received = 0
     in_order = True
     while received < count and time.monotonic() < deadline_s:
@@ -118,7 +123,7 @@ def virtual_one_way(*, count: int, rate_hz: float | None) -> dict[str, object]:
         thread.start()
         time.sleep(0.05)
         _paced_send(sender, count=count, rate_hz=rate_hz)
-        thread.join(timeout=40.0)
+        thread.join(timeout=max(1.0, _remaining_s()))
     finally:
         sender.shutdown()
         receiver.shutdown()
@@ -153,6 +158,8 @@ def _round_trips(master: can.BusABC, *, count: int) -> list[int]:
     controlword = 0x00
     start_s = time.perf_counter()
     for k in range(count):
+        if _remaining_s() <= 0.0:
+            break  # the run's budget is spent: report what was measured
         due_s = start_s + k / ROUND_TRIP_RATE_HZ
         while (ahead_s := due_s - time.perf_counter()) > 0.0:
             time.sleep(min(ahead_s, 0.0005))
@@ -227,7 +234,7 @@ def hub_one_way(*, port: int, count: int, rate_hz: float | None) -> dict[str, ob
             _paced_send(sender, count=count, rate_hz=rate_hz)
         finally:
             sender.shutdown()
-        return receiver.result(timeout_s=60.0)
+        return receiver.result(timeout_s=max(1.0, _remaining_s()))
     finally:
         receiver.stop()
 
