@@ -51,6 +51,7 @@ class GatewayConfig(_Frozen):
     reconnect_initial_s: PositiveS = 0.1
     reconnect_max_s: PositiveS = 2.0
     loss_polls_to_safe_state: int = Field(default=5, ge=1)
+    watchdog_preset_ms: int | None = Field(default=None, ge=0, le=65535)
 
 
 class ChannelConfig(_Frozen):

@@ -2,10 +2,12 @@
 
 Reads the packed input image (FC 3, or FC 4 by config: both read the same space [A])
 from ``station.input_start_register`` and writes the output word to
-``station.output_register`` (0x0800, FC 6).  Every request has the configured timeout;
-a failed request closes the connection, and reconnects are spaced by an exponential
-back-off (``gateway.reconnect_initial_s`` doubling up to ``gateway.reconnect_max_s``)
-measured on the runtime's clock (``now_s`` is passed in, nothing here reads a clock).
+``station.output_register`` (0x0800, FC 6).  With ``gateway.watchdog_preset_ms`` set,
+each new connection first writes the gateway's watchdog preset (0x1120).  Every request
+has the configured timeout; a failed request closes the connection, and reconnects are
+spaced by an exponential back-off (``gateway.reconnect_initial_s`` doubling up to
+``gateway.reconnect_max_s``) measured on the runtime's clock (``now_s`` is passed in;
+nothing here reads a clock).
 
 pymodbus seam (misbehaviour worked around here, and only here): after a response
 timeout the sync client keeps the TCP connection and a late answer then arrives as the
@@ -22,6 +24,8 @@ from pymodbus.exceptions import ModbusException
 
 from controller.config import GatewayConfig, ModbusFunction, StationConfig
 from controller.errors import GatewayError, GatewayUnavailableError
+
+WATCHDOG_PRESET_REGISTER = 0x1120
 
 
 class GatewayClient:
@@ -74,6 +78,18 @@ class GatewayClient:
         if not self._client.connect():  # type: ignore[no-untyped-call]
             raise self._fail(now_s=now_s, what="connect failed", exc=None)
         self.connects += 1
+        preset = self._gateway.watchdog_preset_ms
+        if preset is not None:
+            # 0x1120 watchdog preset (ms, 0 = off): with a preset the gateway drops the
+            # outputs to 0 when the controller stops talking (HARDWARE.md [A]).
+            try:
+                response = self._client.write_register(
+                    WATCHDOG_PRESET_REGISTER, preset, device_id=self._gateway.unit_id
+                )
+            except ModbusException as exc:
+                raise self._fail(now_s=now_s, what="watchdog preset write failed", exc=exc) from exc
+            if response.isError():
+                raise self._fail(now_s=now_s, what=f"watchdog preset answered {response}", exc=None)
 
     def read_inputs(self, *, now_s: float) -> list[int]:
         """The packed input image, ``station.input_words()`` registers.

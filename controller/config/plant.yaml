@@ -12,6 +12,7 @@ gateway:
   reconnect_initial_s: 0.1
   reconnect_max_s: 2.0
   loss_polls_to_safe_state: 5
+  watchdog_preset_ms: null   # e.g. 200: written to 0x1120 at connect; null leaves the station's own
 
 station:                   # ARCHITECTURE.md default station
   lah1_leading:  {address: 0x0000, signal_range: 4-20mA, data_format: 16bit-standard}

@@ -28,6 +28,7 @@ class GatewayServer:
     def __init__(self) -> None:
         self.inputs: list[int] = [0] * 10
         self.writes: list[int] = []
+        self.other_writes: list[tuple[int, int]] = []
         self.requests = 0
         self.hang = False
         self.port = 0
@@ -36,7 +37,10 @@ class GatewayServer:
         self._server: ModbusTcpServer | None = None
         self.device = SimDevice(
             id=0,
-            simdata=[SimData(0, count=0x0900, values=0, datatype=DataType.REGISTERS)],
+            simdata=[
+                SimData(0, count=0x0900, values=0, datatype=DataType.REGISTERS),
+                SimData(0x1100, count=0x40, values=0, datatype=DataType.REGISTERS),
+            ],
             action=self._action,
         )
 
@@ -58,6 +62,8 @@ class GatewayServer:
                     current_registers[i - start_address] = value
         elif address == 0x0800:
             self.writes.append(int(set_values[0]))
+        else:
+            self.other_writes.append((address, int(set_values[0])))
         del function_code, count
 
     def start(self) -> None:

@@ -125,3 +125,27 @@ def test_connection_refused_is_a_gateway_error() -> None:
             client.read_inputs(now_s=0.0)
     finally:
         client.close()
+
+
+def test_watchdog_preset_is_written_at_every_connect(server: GatewayServer) -> None:
+    client = client_for(server, watchdog_preset_ms=200, reconnect_initial_s=0.01)
+    try:
+        client.read_inputs(now_s=0.0)
+        assert server.other_writes == [(0x1120, 200)]
+        server.stop()
+        with pytest.raises(GatewayError):
+            client.read_inputs(now_s=1.0)
+        server.start()
+        client.read_inputs(now_s=2.0)
+        assert server.other_writes == [(0x1120, 200), (0x1120, 200)]
+    finally:
+        client.close()
+
+
+def test_no_watchdog_write_by_default(server: GatewayServer) -> None:
+    client = client_for(server)
+    try:
+        client.read_inputs(now_s=0.0)
+        assert server.other_writes == []
+    finally:
+        client.close()
