@@ -249,6 +249,7 @@ class CanConfig(_Frozen):
     sdo_timeout_s: PositiveS = 0.3
     enable_timeout_s: PositiveS = 2.0
     safe_stop_decel_m_s2: PositiveS = 1.0
+    profile_accel_m_s2: PositiveS = 2.0
 
     @model_validator(mode="after")
     def _distinct_ids(self) -> Self:

@@ -176,6 +176,7 @@ class ControllerCore:
     _lav_occupied: bool = field(default=False, repr=False)
     triggers: int = 0
     _fault_reset_countdown: int = field(default=0, repr=False)
+    _approached: bool = field(default=False, repr=False)
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -391,8 +392,18 @@ class ControllerCore:
             self._last_lead_offset_m = offset
             if self._armed:
                 self._front.update(leading_m=lead, belt_position_m=c1.position_m)
+        if self._front.samples == 0:
+            self._approached = False
         front = self._front.front_m(belt_position_m=c1.position_m) if self._armed else None
         if front is None:
+            return sing.c1_speed_m_s, None
+        if front < sing.e_d_m:
+            self._approached = True
+        elif not self._approached:
+            # First seen already at or past E_D (e.g. after a recovery): it may have been
+            # singulated before; never fire twice, wait for the next object.
+            self._armed = False
+            events.append({"event": "object_past_e_d", "at_s": now, "front_m": front})
             return sing.c1_speed_m_s, None
         if self._cycle_start_s is None:
             self._cycle_start_s = now

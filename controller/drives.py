@@ -279,7 +279,7 @@ class DriveBus:
                     # The safe-state ramp; the drum keeps its own profile (its units
                     # are the drive's position units, not mm).
                     node.sdo[0x6084].raw = decel_mm_s2
-                    node.sdo[0x6083].raw = decel_mm_s2
+                    node.sdo[0x6083].raw = round(cfg.profile_accel_m_s2 * 1000)
                 if role is DriveRole.SINGULATOR:
                     state.target = int(node.sdo[0x6064].raw)
                     node.rpdo[1]["Target position"].raw = state.target

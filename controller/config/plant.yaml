@@ -82,7 +82,8 @@ can:
   heartbeat_timeout_s: 0.5
   sdo_timeout_s: 0.3
   enable_timeout_s: 2.0
-  safe_stop_decel_m_s2: 1.0
+  safe_stop_decel_m_s2: 1.0      # 0x6084 profile deceleration: the safe-state ramp
+  profile_accel_m_s2: 2.0        # 0x6083 profile acceleration (below mu g = 4.9 m/s^2: no slip)
 
 safety:
   sensor_fault_polls: 3

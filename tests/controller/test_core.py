@@ -188,3 +188,11 @@ def test_law_14_speeds_up_towards_e_d() -> None:
     speeds = [c.c1_speed_m_s for _, c in results[3:]]
     assert all(0.05 <= s <= 2.0 for s in speeds)
     assert speeds[-1] > speeds[0]
+
+
+def test_an_object_first_seen_past_e_d_is_not_triggered() -> None:
+    # e.g. after a recovery: the object under LAH1 is already beyond E_D = 0.5 m
+    core = ControllerCore(config=config())
+    results = run_belt(core, polls=10, speed=0.3, front0=0.52)
+    assert not any(c.trigger for _, c in results)
+    assert any(e["event"] == "object_past_e_d" for _, c in results for e in c.events)
