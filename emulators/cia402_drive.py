@@ -640,20 +640,26 @@ class Cia402Drive:
                 )
 
     def _on_sdo_read(self, *, index: int, subindex: int, od: Any) -> int | None:
-        values = {
-            0x6041: self.statusword,
-            0x6061: self._mode,
-            0x6064: self._position_actual,
-            0x606C: self._velocity_actual,
-            0x603F: self._error_code,
-            0x1001: self._error_register,
-            0x60F4: self._following_error,
-            0x6040: self._controlword,
-            0x6060: self._mode,
-        }
-        if self.config.kind is DriveKind.SINGULATOR:
-            values[0x2001] = self.set_points_accepted
-        return values.get(index)
+        """The live value of a dynamic object, or None to let canopen use its data store."""
+        if index == 0x6041:
+            return self.statusword
+        if index in (0x6061, 0x6060):
+            return self._mode
+        if index == 0x6064:
+            return self._position_actual
+        if index == 0x606C:
+            return self._velocity_actual
+        if index == 0x603F:
+            return self._error_code
+        if index == 0x1001:
+            return self._error_register
+        if index == 0x60F4:
+            return self._following_error
+        if index == 0x6040:
+            return self._controlword
+        if index == 0x2001 and self.config.kind is DriveKind.SINGULATOR:
+            return self.set_points_accepted
+        return None
 
     def _on_sdo_write(self, *, index: int, subindex: int, od: Any, data: bytes) -> None:
         """Check range and apply a write (SDO download or RPDO); raises SdoAbortedError."""
