@@ -4,8 +4,12 @@ CiA 402 drives (canopen LocalNode) on python-can's in-process virtual bus."""
 from __future__ import annotations
 
 import asyncio
+import re
 import struct
+import subprocess
+import sys
 import threading
+from pathlib import Path
 from typing import Any
 
 import can
@@ -14,6 +18,9 @@ from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from controller.drives import DriveRole, build_object_dictionary
+
+REPO = Path(__file__).resolve().parents[2]
+STATION = REPO / "emulators" / "stations" / "default.yaml"
 
 
 class GatewayServer:
@@ -190,3 +197,49 @@ class FakeDrive:
         self._stop.set()
         self._thread.join(2.0)
         self.node.nmt.stop_heartbeat()
+
+
+class EmulatedGateway:
+    """``hilrig gateway`` on a free loopback port with static signals."""
+
+    def __init__(self, signals: dict[str, float]) -> None:
+        args = [
+            sys.executable,
+            "-m",
+            "rig.cli",
+            "gateway",
+            "--station",
+            str(STATION),
+            "--port",
+            "0",
+        ]
+        for name, value in signals.items():
+            args += ["--set", f"{name}={value}"]
+        self.process = subprocess.Popen(
+            args,
+            cwd=REPO,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        line: list[str] = []
+        assert self.process.stdout is not None
+        stdout = self.process.stdout
+        reader = threading.Thread(target=lambda: line.append(stdout.readline()))
+        reader.start()
+        reader.join(20.0)  # process start-up on a loaded machine
+        match = re.search(r"on 127\.0\.0\.1:(\d+)", line[0] if line else "")
+        if match is None:
+            self.stop()
+            raise AssertionError(f"gateway emulator did not start: {line}")
+        self.port = int(match.group(1))
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+        try:
+            self.process.communicate(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.communicate(timeout=10.0)

@@ -4,15 +4,24 @@ socketcand hub (emulators/can_hub.py) on 127.0.0.1: the architecture's CAN path.
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import canopen
 import pytest
+import yaml
+from pymodbus.client import ModbusTcpClient
 
-from controller.config import CanConfig
+from controller.config import CanConfig, with_endpoints
 from controller.drives import DriveBus, DriveRole
 from tests.canbus.conftest import HubHandle, Peer, python_peer, start_hub, stop_hub
+from tests.controller.fakes import REPO, EmulatedGateway
 from tests.controller.helpers import plant_config
 
 # The drives run in another process with a first-order plant; on a loaded 2-core
@@ -96,3 +105,73 @@ def test_enable_speed_trigger_fault_and_reset_against_the_emulators(
 
     inject(hub, node_id=1, value=4)  # the C1 drive stops its heartbeat
     assert wait_for(lambda: not bus.actuals(DriveRole.C1, now_s=time.monotonic()).heartbeat_ok)
+
+
+def test_unchanged_controller_process_runs_against_the_emulated_station(tmp_path: Path) -> None:
+    # The whole field interface emulated: hub + `hilrig drives` + `hilrig gateway`, and the
+    # controller as its own process with plant.yaml re-pointed by with_endpoints only.
+    hub = start_hub()
+    drives = Peer(python_peer("rig.cli", "drives", "--bus", hub.url))
+    gateway = EmulatedGateway(
+        {
+            "lah1_leading_mA": 4.0,
+            "lah1_trailing_mA": 4.0,
+            "lah2_leading_mA": 4.0,
+            "lah2_trailing_mA": 4.0,
+            "lav_leading_V": 0.0,
+            "lav_trailing_V": 0.0,
+        }
+    )
+    log_path = tmp_path / "events.jsonl"
+    cfg = with_endpoints(
+        plant_config(),
+        gateway_host="127.0.0.1",
+        gateway_port=gateway.port,
+        can_interface="socketcand",
+        can_channel="can0",
+        can_options={"host": "127.0.0.1", "port": hub.port},
+    )
+    data = cfg.model_dump(mode="json")
+    data["log"]["path"] = str(log_path)
+    config_path = tmp_path / "rig-controller.yaml"
+    config_path.write_text(yaml.safe_dump(data))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "controller.main", "--config", str(config_path)],
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+
+        def events() -> list[dict[str, object]]:
+            if not log_path.exists():
+                return []
+            return [json.loads(x) for x in log_path.read_text().splitlines() if x]
+
+        assert wait_for(lambda: any(e["event"] == "drives_enabled" for e in events()), 20.0)
+        # running: no safe state after enabling, the lamp toggles on the emulated do2
+        check = ModbusTcpClient("127.0.0.1", port=gateway.port, timeout=1.0)
+        try:
+            assert check.connect()
+            seen: set[int] = set()
+
+            def lamp_toggled() -> bool:
+                seen.add(check.read_holding_registers(0x0800, count=1).registers[0] & 0b100)
+                return seen == {0, 0b100}
+
+            assert wait_for(lamp_toggled, 10.0)
+        finally:
+            check.close()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=15.0) == 0
+        names = [e["event"] for e in events()]
+        assert names[-1] == "controller_stopped"
+        assert "safe_state_entered" not in names[names.index("drives_enabled") :]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5.0)
+        gateway.stop()
+        drives.stop()
+        stop_hub(hub)

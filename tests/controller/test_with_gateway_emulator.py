@@ -4,13 +4,8 @@ plant.yaml must read the emulated default station correctly."""
 
 from __future__ import annotations
 
-import re
-import subprocess
-import sys
-import threading
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from pymodbus.client import ModbusTcpClient
@@ -20,58 +15,11 @@ from controller.errors import GatewayError
 from controller.modbus_io import GatewayClient
 from controller.scaling import ChannelStatus
 from controller.station import StationReading, decode_image
+from tests.controller.fakes import EmulatedGateway
 from tests.controller.helpers import plant_config
 
-REPO = Path(__file__).resolve().parents[2]
-STATION = REPO / "emulators" / "stations" / "default.yaml"
 # Process start-up and the module's 20 Hz input filter settling on a loaded machine.
 SETTLE_S = 15.0
-
-
-class EmulatedGateway:
-    """``hilrig gateway`` on a free loopback port with static signals."""
-
-    def __init__(self, signals: dict[str, float]) -> None:
-        args = [
-            sys.executable,
-            "-m",
-            "rig.cli",
-            "gateway",
-            "--station",
-            str(STATION),
-            "--port",
-            "0",
-        ]
-        for name, value in signals.items():
-            args += ["--set", f"{name}={value}"]
-        self.process = subprocess.Popen(
-            args,
-            cwd=REPO,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        line: list[str] = []
-        assert self.process.stdout is not None
-        stdout = self.process.stdout
-        reader = threading.Thread(target=lambda: line.append(stdout.readline()))
-        reader.start()
-        reader.join(SETTLE_S)
-        match = re.search(r"on 127\.0\.0\.1:(\d+)", line[0] if line else "")
-        if match is None:
-            self.stop()
-            raise AssertionError(f"gateway emulator did not start: {line}")
-        self.port = int(match.group(1))
-
-    def stop(self) -> None:
-        if self.process.poll() is None:
-            self.process.terminate()
-        try:
-            self.process.communicate(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.communicate(timeout=10.0)
 
 
 def lah_mA(beam: int) -> float:
