@@ -12,7 +12,7 @@ from rig.errors import RigError
 from rig.evaluate import evaluate, write_metrics
 from rig.execute import execute, format_table
 from rig.report import RunSummary, write_junit, write_run_report, write_suite_report
-from rig.scenario import load_scenario
+from rig.scenario import Scenario, load_scenarios
 
 
 def register(subparsers: Any) -> None:
@@ -37,14 +37,21 @@ def register(subparsers: Any) -> None:
 
 
 def run_one(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
-    out = args.out or Path("out") / "runs" / scenario.name
-    print(f"running {scenario.name} ({scenario.duration_s:g} s) -> {out}", file=sys.stderr)
-    outcome = execute(args.scenario, out=out, progress=not args.no_progress)
-    print(format_table(outcome))
-    if (out / "report.html").is_file():
-        print(f"report: {out / 'report.html'}")
-    return 0 if outcome.passed else 1
+    scenarios = load_scenarios(args.scenario)
+    failed = 0
+    for scenario in scenarios:
+        # one run: --out is its folder; variants: one sub-folder each
+        if args.out is None:
+            out = Path("out") / "runs" / scenario.name
+        else:
+            out = args.out if len(scenarios) == 1 else args.out / scenario.name
+        print(f"running {scenario.name} ({scenario.duration_s:g} s) -> {out}", file=sys.stderr)
+        outcome = execute(scenario, path=args.scenario, out=out, progress=not args.no_progress)
+        print(format_table(outcome))
+        if (out / "report.html").is_file():
+            print(f"report: {out / 'report.html'}")
+        failed += not outcome.passed
+    return 0 if failed == 0 else 1
 
 
 def scenario_files(suite: Path) -> list[Path]:
@@ -57,15 +64,15 @@ def scenario_files(suite: Path) -> list[Path]:
 
 
 def run_suite(args: argparse.Namespace) -> int:
-    files = scenario_files(args.suite)
-    for f in files:  # validate everything before running anything
-        load_scenario(f)
+    # validate everything before running anything
+    runs = [(f, s) for f in scenario_files(args.suite) for s in load_scenarios(f)]
     args.out.mkdir(parents=True, exist_ok=True)
     summaries: list[RunSummary] = []
-    for i, f in enumerate(files, start=1):
-        name = load_scenario(f).name
-        print(f"[{i}/{len(files)}] {name}", file=sys.stderr)
-        outcome = execute(f, out=args.out / name, progress=not args.no_progress)
+    for i, (f, scenario) in enumerate(runs, start=1):
+        print(f"[{i}/{len(runs)}] {scenario.name}", file=sys.stderr)
+        outcome = execute(
+            scenario, path=f, out=args.out / scenario.name, progress=not args.no_progress
+        )
         print(format_table(outcome))
         summaries.append(outcome.summary())
     write_junit(args.out / "junit.xml", summaries, suite=args.suite.name)
@@ -75,11 +82,18 @@ def run_suite(args: argparse.Namespace) -> int:
     return 0 if passed == len(summaries) else 1
 
 
+def recorded_scenario(folder: Path) -> Scenario:
+    """The scenario a recorded run ran (its scenario.json, written at the start)."""
+    path = folder / "scenario.json"
+    if not path.is_file():
+        raise RigError(f"{folder}: no scenario.json: not a run folder")
+    return Scenario.model_validate(json.loads(path.read_text()))
+
+
 def rebuild_report(args: argparse.Namespace) -> int:
     folder: Path = args.folder
     if (folder / "run.json").is_file():
-        run = json.loads((folder / "run.json").read_text())
-        scenario = load_scenario(Path(run["scenario_path"]))
+        scenario = recorded_scenario(folder)
         evaluation = evaluate(folder, scenario)
         write_metrics(folder, scenario, evaluation)
         print(write_run_report(folder))
@@ -89,8 +103,7 @@ def rebuild_report(args: argparse.Namespace) -> int:
         raise RigError(f"{folder}: neither a run folder (run.json) nor a suite of runs")
     summaries = []
     for run_dir in runs:
-        run = json.loads((run_dir / "run.json").read_text())
-        scenario = load_scenario(Path(run["scenario_path"]))
+        scenario = recorded_scenario(run_dir)
         try:
             evaluation = evaluate(run_dir, scenario)
         except FileNotFoundError as exc:

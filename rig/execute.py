@@ -7,10 +7,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from rig.errors import RigError
 from rig.evaluate import Evaluation, Verdict, evaluate, write_metrics
 from rig.report import RunSummary, write_run_report
 from rig.runner import RunResult, run_scenario
-from rig.scenario import load_scenario
+from rig.scenario import Scenario
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -38,12 +39,10 @@ class Outcome:
         )
 
 
-def execute(path: Path, *, out: Path, progress: bool = True) -> Outcome:
-    """Load, run, evaluate and report one scenario. A RigError during the run ends in an
-    Outcome with ``error`` set (its files still say what happened)."""
-    from rig.errors import RigError
-
-    scenario = load_scenario(path)
+def execute(scenario: Scenario, *, path: Path, out: Path, progress: bool = True) -> Outcome:
+    """Run, evaluate and report one scenario (``path``: its file, for relative paths).
+    A RigError during the run ends in an Outcome with ``error`` set (its files still say
+    what happened)."""
     started = time.monotonic()
     result: RunResult | None = None
     error: str | None = None

@@ -41,7 +41,7 @@ from rig.fault_scheduler import FaultScheduler, FaultTargets
 from rig.locked_plant import LockedPlant
 from rig.plant import Plant, Value
 from rig.recorder import InterfaceRecorder
-from rig.scenario import Scenario, load_scenario, plant_parameters, walk_schedule
+from rig.scenario import Scenario, deep_merge, load_scenario, plant_parameters, walk_schedule
 from rig.signals import SIGNALS
 from rig.simulate import ensure_fmu
 from rig.trace import TraceRecorder
@@ -66,17 +66,6 @@ class RunResult:
     origin_clock_s: float | None
     controller_exit_code: int | None
     metrics: dict[str, Any] = field(default_factory=dict)
-
-
-def deep_merge(base: dict[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
-    """``override`` merged into a copy of ``base``, mappings recursively."""
-    out = dict(base)
-    for key, value in override.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 def controller_config_for(
@@ -234,7 +223,7 @@ async def run_scenario(
     station = load_station(station_path)
     run_info: dict[str, Any] = {
         "scenario": scenario.name,
-        "scenario_path": str(scenario_path),
+        "scenario_path": str(scenario_path.resolve()),
         "state": "starting",
         "complete": False,
         "origin_clock_s": None,
@@ -242,6 +231,8 @@ async def run_scenario(
         "pid": os.getpid(),
     }
     write_run_json(out, run_info)
+    # the validated scenario itself: `hilrig report` re-evaluates from this, not the file
+    (out / "scenario.json").write_text(json.dumps(scenario.model_dump(mode="json"), indent=2))
     recorder = InterfaceRecorder(out, clock_s=clock.now_s)
     trace = TraceRecorder(out, flush_rows=250)
     can_asc = CanRecorder(path=out / "can.asc")

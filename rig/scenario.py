@@ -7,13 +7,14 @@ validates it with errors that name the file, the line and the field.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from fmu.variables import MAX_OBJECTS, SHAPES
-from rig.yaml_source import load_model
+from rig.yaml_source import Loc, YamlValidationError, load_yaml, validate
 
 PositiveS = Annotated[float, Field(gt=0.0)]
 NonNegative = Annotated[float, Field(ge=0.0)]
@@ -378,8 +379,58 @@ class Scenario(_Strict):
 
 
 def load_scenario(path: Path) -> Scenario:
-    """Read and validate a scenario file. Raises YamlValidationError (file:line: field)."""
-    return load_model(Scenario, Path(path))
+    """Read and validate a single-run scenario file. Raises YamlValidationError
+    (file:line: field), also when the file has variants (use :func:`load_scenarios`)."""
+    scenarios = load_scenarios(path)
+    if len(scenarios) != 1:
+        raise YamlValidationError(f"{path}: holds {len(scenarios)} variants; name one")
+    return scenarios[0]
+
+
+def load_scenarios(path: Path) -> list[Scenario]:
+    """Every run a scenario file describes: the file itself, or one per entry of its
+    ``variants`` list, each the file's fields with the variant's merged in (mappings
+    recursively; lists such as ``expect`` replaced) and named ``<name>_<variant name>``.
+    Raises YamlValidationError (file:line: field)."""
+    path = Path(path)
+    data, lines = load_yaml(path)
+    if not isinstance(data, dict) or "variants" not in data:
+        return [validate(Scenario, data, source=path, lines=lines)]
+    variants = data["variants"]
+    if not isinstance(variants, list) or not variants:
+        line = lines.get(("variants",), 1)
+        raise YamlValidationError(f"{path}:{line}: variants: a non-empty list of mappings")
+    base = {k: v for k, v in data.items() if k != "variants"}
+    out = []
+    for index, variant in enumerate(variants):
+        prefix: Loc = ("variants", index)
+        if not isinstance(variant, dict) or not isinstance(variant.get("name"), str):
+            raise YamlValidationError(
+                f"{path}:{lines.get(prefix, 1)}: variants[{index}]: needs a name"
+            )
+        merged = deep_merge(base, {k: v for k, v in variant.items() if k != "name"})
+        merged["name"] = f"{base.get('name', 'scenario')}_{variant['name']}"
+        # an error inside the variant points at the variant's line, else at the base's
+        variant_lines = dict(lines)
+        variant_lines.update(
+            {loc[2:]: line for loc, line in lines.items() if loc[:2] == prefix and len(loc) > 2}
+        )
+        out.append(validate(Scenario, merged, source=path, lines=variant_lines))
+    names = [s.name for s in out]
+    if len(set(names)) != len(names):
+        raise YamlValidationError(f"{path}: variant names repeat: {names}")
+    return out
+
+
+def deep_merge(base: dict[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """``override`` merged into a copy of ``base``: mappings recursively, the rest replaced."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def plant_parameters(scenario: Scenario) -> dict[str, float | int | bool]:

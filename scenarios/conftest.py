@@ -1,0 +1,60 @@
+"""Each scenario file here is a pytest test (one per variant), its expectations the
+assertions: `pytest scenarios/` runs the shipped suite, `-n 2` in parallel (every run
+binds free ports on 127.0.0.1, so runs do not interfere). Run folders with the report
+of each go to out/scenarios/<name> (``--scenario-out`` to change)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from rig.execute import Outcome, execute, format_table
+from rig.scenario import Scenario, load_scenarios
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--scenario-out",
+        default="out/scenarios",
+        help="folder for the scenario runs' files (default out/scenarios)",
+    )
+
+
+def pytest_collect_file(parent: pytest.Collector, file_path: Path) -> pytest.Collector | None:
+    if file_path.suffix == ".yaml" and not file_path.name.startswith("_"):
+        return ScenarioFile.from_parent(parent, path=file_path)
+    return None
+
+
+class ScenarioFile(pytest.File):
+    def collect(self) -> Iterator[pytest.Item]:
+        for scenario in load_scenarios(self.path):
+            yield ScenarioItem.from_parent(self, name=scenario.name, scenario=scenario)
+
+
+class ScenarioFailedError(AssertionError):
+    """One or more expectations of a scenario run failed."""
+
+
+class ScenarioItem(pytest.Item):
+    def __init__(self, *, scenario: Scenario, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.scenario = scenario
+        self.outcome: Outcome | None = None
+
+    def runtest(self) -> None:
+        out = Path(self.config.getoption("--scenario-out")) / self.scenario.name
+        self.outcome = execute(self.scenario, path=self.path, out=out, progress=False)
+        if not self.outcome.passed:
+            raise ScenarioFailedError(format_table(self.outcome))
+
+    def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException], style: Any = None) -> str:
+        if isinstance(excinfo.value, ScenarioFailedError):
+            return f"{excinfo.value}\nfiles: {self.outcome.out if self.outcome else '?'}"
+        return str(super().repr_failure(excinfo))
+
+    def reportinfo(self) -> tuple[Path, int, str]:
+        return self.path, 0, f"scenario {self.scenario.name}"
