@@ -93,9 +93,17 @@ class LoopThread:
         return self.run(wrapper(), timeout_s=timeout_s)
 
     def close(self) -> None:
+        """Stop the loop; fail if a task was left running in it (a leaked task)."""
+
+        async def other_tasks() -> list[str]:
+            me = asyncio.current_task()
+            return [t.get_name() for t in asyncio.all_tasks() if t is not me and not t.done()]
+
+        leaked = self.run(other_tasks())
         self.loop.call_soon_threadsafe(self.loop.stop)
         self._thread.join(timeout=10.0)
         self.loop.close()
+        assert not leaked, f"asyncio tasks leaked: {leaked}"
 
 
 class HubHandle:
