@@ -465,7 +465,6 @@ class Cia402Drive:
         self._tpdos: list[_Tpdo] = []
         self._rpdo_maps: list[Any] = []
         self._network: canopen.Network | None = None
-        self._position_offset_si: float | None = None
         self.node.add_read_callback(self._on_sdo_read)
         self.node.add_write_callback(self._on_sdo_write)
         # canopen workaround: NmtSlave runs the heartbeat on python-can periodic-send
