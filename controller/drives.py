@@ -181,6 +181,20 @@ class _DriveState:
     emcy_active: list[str] = field(default_factory=list)
     target: int = 0
     set_point_high: bool = False
+    last_position_raw: int | None = None
+    position_unwrapped: int = 0
+
+
+def unwrap_int32(*, previous_raw: int | None, raw: int, accumulated: int) -> int:
+    """Continue an INT32 position count across its wrap-around (2**32 counts).
+
+    0x6064 in um wraps after 2147 m, i.e. about 2 h of belt at 0.3 m/s: the controller
+    integrates the differences (each taken modulo 2**32 into -2**31..2**31-1) instead.
+    """
+    if previous_raw is None:
+        return raw
+    delta = (raw - previous_raw + 2**31) % 2**32 - 2**31
+    return accumulated + delta
 
 
 class DriveBus:
@@ -348,7 +362,11 @@ class DriveBus:
         drum.set_point_high = True
 
     def actuals(self, role: DriveRole, *, now_s: float) -> DriveActuals:
-        """Latest actual values of one drive from its TPDOs (SI units)."""
+        """Latest actual values of one drive from its TPDOs (SI units).
+
+        The conveyor position is unwrapped across the INT32 limit (see
+        :func:`unwrap_int32`); call once per poll.
+        """
         state = self._drives[role]
         values = state.node.tpdo_values
         statusword = int(values.get(0x6041, 0))
@@ -368,7 +386,15 @@ class DriveBus:
             # (singulator_position_counts); here only its health matters.
             velocity, position = 0.0, 0.0
         else:
-            velocity, position = values.get(0x606C, 0) / 1000.0, values.get(0x6064, 0) / 1e6
+            raw = int(values.get(0x6064, 0))
+            state.position_unwrapped = unwrap_int32(
+                previous_raw=state.last_position_raw,
+                raw=raw,
+                accumulated=state.position_unwrapped,
+            )
+            state.last_position_raw = raw
+            velocity = values.get(0x606C, 0) / 1000.0
+            position = state.position_unwrapped / 1e6
         return DriveActuals(
             velocity_m_s=velocity,
             position_m=position,

@@ -9,9 +9,11 @@ from dataclasses import dataclass
 
 import canopen
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from controller.config import CanConfig
-from controller.drives import DriveBus, DriveRole
+from controller.drives import DriveBus, DriveRole, unwrap_int32
 from tests.controller.fakes import FakeDrive
 from tests.controller.helpers import plant_config
 
@@ -126,3 +128,20 @@ def test_heartbeat_loss_is_seen(bench: Bench) -> None:
         lambda: not bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).heartbeat_ok
     )
     assert bench.bus.actuals(DriveRole.C2, now_s=time.monotonic()).heartbeat_ok
+
+
+@given(
+    st.integers(-(2**31), 2**31 - 1),
+    st.lists(st.integers(-200_000, 200_000), min_size=1, max_size=50),
+)
+def test_position_unwrap_follows_int32_wraparound(start: int, steps: list[int]) -> None:
+    # the drive's INT32 counter wraps; the unwrapped count is the true sum of the steps
+    raw = start
+    unwrapped = unwrap_int32(previous_raw=None, raw=raw, accumulated=0)
+    truth = start
+    for step in steps:
+        truth += step
+        new_raw = (raw + step + 2**31) % 2**32 - 2**31
+        unwrapped = unwrap_int32(previous_raw=raw, raw=new_raw, accumulated=unwrapped)
+        raw = new_raw
+    assert unwrapped == truth
