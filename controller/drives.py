@@ -58,6 +58,9 @@ SW_STATE_MASK = 0x004F
 SW_FAULT = 0x0008
 MODE_PROFILE_POSITION = 1
 MODE_PROFILE_VELOCITY = 3
+NMT_BOOT_UP = 0x00
+NMT_OPERATIONAL = 0x05
+NMT_BAD_HEARTBEATS = 2
 
 
 class DriveRole(enum.StrEnum):
@@ -183,6 +186,11 @@ class _DriveState:
     set_point_high: bool = False
     last_position_raw: int | None = None
     position_unwrapped: int = 0
+    started: bool = False
+    state_machine_ready: bool = False
+    nmt_state: int | None = None
+    nmt_not_operational: int = 0
+    rebooted: bool = False
 
 
 def unwrap_int32(*, previous_raw: int | None, raw: int, accumulated: int) -> int:
@@ -252,9 +260,18 @@ class DriveBus:
 
     def _heartbeat_callback(self, state: _DriveState) -> Callable[[int, bytearray, float], None]:
         def on_heartbeat(can_id: int, data: bytearray, timestamp: float) -> None:
-            del can_id, data, timestamp
+            del can_id, timestamp
             with self._lock:
                 state.last_heartbeat_at_s = self._clock()
+                if data:
+                    state.nmt_state = data[0] & 0x7F
+                    if state.nmt_state == NMT_OPERATIONAL:
+                        state.nmt_not_operational = 0
+                    else:
+                        state.nmt_not_operational += 1
+                    if state.nmt_state == NMT_BOOT_UP and state.started:
+                        # A boot-up after start: the drive lost its configuration.
+                        state.rebooted = True
 
         return on_heartbeat
 
@@ -269,48 +286,58 @@ class DriveBus:
         return on_emcy
 
     def start(self) -> None:
-        """Configure and enable every drive (blocking, start-up only).
+        """Configure and enable every drive (blocking, start-up and recovery only).
 
         NMT pre-operational, heartbeat producer time, PDO mapping (if configured), mode
         of operation and (conveyors) profile acceleration/deceleration by SDO; NMT
         operational; then the CiA 402 state machine to OPERATION ENABLED.
         """
+        for state in self._drives.values():
+            self._start_one(state)
+
+    def _start_one(self, state: _DriveState) -> None:
         cfg = self._config
+        role = state.role
+        node = state.node
         decel_mm_s2 = round(cfg.safe_stop_decel_m_s2 * 1000)
-        for role, state in self._drives.items():
-            node = state.node
-            try:
-                node.nmt.state = "PRE-OPERATIONAL"
-                node.sdo[0x1017].raw = cfg.heartbeat_producer_ms
-                if cfg.configure_pdos:
-                    node.tpdo.save()  # type: ignore[no-untyped-call]
-                    node.rpdo.save()  # type: ignore[no-untyped-call]
-                mode = (
-                    MODE_PROFILE_POSITION if role is DriveRole.SINGULATOR else MODE_PROFILE_VELOCITY
-                )
-                node.sdo[0x6060].raw = mode
-                if role is not DriveRole.SINGULATOR:
-                    # The safe-state ramp; the drum keeps its own profile (its units
-                    # are the drive's position units, not mm).
-                    node.sdo[0x6084].raw = decel_mm_s2
-                    node.sdo[0x6083].raw = round(cfg.profile_accel_m_s2 * 1000)
-                if role is DriveRole.SINGULATOR:
-                    state.target = int(node.sdo[0x6064].raw)
-                    node.rpdo[1]["Target position"].raw = state.target
-                else:
-                    node.rpdo[1]["Target velocity"].raw = 0
-                node.nmt.state = "OPERATIONAL"
+        try:
+            node.nmt.state = "PRE-OPERATIONAL"
+            node.sdo[0x1017].raw = cfg.heartbeat_producer_ms
+            if cfg.configure_pdos:
+                node.tpdo.save()  # type: ignore[no-untyped-call]
+                node.rpdo.save()  # type: ignore[no-untyped-call]
+            mode = MODE_PROFILE_POSITION if role is DriveRole.SINGULATOR else MODE_PROFILE_VELOCITY
+            node.sdo[0x6060].raw = mode
+            if role is not DriveRole.SINGULATOR:
+                # The safe-state ramp; the drum keeps its own profile (its units are the
+                # drive's position units, not mm).
+                node.sdo[0x6084].raw = decel_mm_s2
+                node.sdo[0x6083].raw = round(cfg.profile_accel_m_s2 * 1000)
+            if role is DriveRole.SINGULATOR:
+                state.target = int(node.sdo[0x6064].raw)
+                node.rpdo[1]["Target position"].raw = state.target
+            else:
+                node.rpdo[1]["Target velocity"].raw = 0
+            node.rpdo[1]["Controlword"].raw = 0x0000
+            node.nmt.state = "OPERATIONAL"
+            if not state.state_machine_ready:
+                # Once per node: it subscribes the TPDOs and adds BaseNode402's callback.
                 node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
-                # BaseNode402 reads the state from the last TPDO: wait for the first one
-                # so it does not start from the all-zero default ("not ready").
-                if node.tpdo[1].wait_for_reception(timeout=cfg.enable_timeout_s) is None:
-                    raise DriveError(f"{role.value} (node {node.id}): no TPDO1 received")
-                node.state = "OPERATION ENABLED"
-            except (SdoError, RuntimeError, ValueError, can.CanError) as exc:
-                raise DriveError(f"{role.value} (node {node.id}): enable failed: {exc}") from exc
-            with self._lock:
-                if state.last_heartbeat_at_s is None:
-                    state.last_heartbeat_at_s = self._clock()
+                state.state_machine_ready = True
+            # BaseNode402 reads the state from the last TPDO: wait for a fresh one so it
+            # does not start from a stale or all-zero ("not ready") statusword.
+            if node.tpdo[1].wait_for_reception(timeout=cfg.enable_timeout_s) is None:
+                raise DriveError(f"{role.value} (node {node.id}): no TPDO1 received")
+            node.state = "OPERATION ENABLED"
+        except (SdoError, RuntimeError, ValueError, can.CanError) as exc:
+            raise DriveError(f"{role.value} (node {node.id}): enable failed: {exc}") from exc
+        with self._lock:
+            state.started = True
+            state.rebooted = False
+            state.nmt_not_operational = 0
+            state.emcy_active.clear()
+            if state.last_heartbeat_at_s is None:
+                state.last_heartbeat_at_s = self._clock()
 
     def close(self) -> None:
         """Disconnect from the bus (stops python-can's notifier thread)."""
@@ -373,8 +400,16 @@ class DriveBus:
         with self._lock:
             heartbeat_at = state.last_heartbeat_at_s
             emcy = list(state.emcy_active)
+            rebooted, nmt_state = state.rebooted, state.nmt_state
+            # Two heartbeats in a row: one frame in flight across the NMT start must
+            # not count.
+            not_operational = state.nmt_not_operational >= NMT_BAD_HEARTBEATS
         fault: str | None = None
-        if statusword & SW_STATE_MASK in (SW_FAULT, 0x000F):
+        if rebooted:
+            fault = "drive rebooted (boot-up after start): configuration lost"
+        elif not_operational:
+            fault = f"NMT state 0x{nmt_state:02X} in its heartbeat, not operational"
+        elif statusword & SW_STATE_MASK in (SW_FAULT, 0x000F):
             fault = f"statusword 0x{statusword:04X} (FAULT)"
         elif emcy:
             fault = ", ".join(emcy)
@@ -413,6 +448,9 @@ class DriveBus:
     def reset_faults(self) -> None:
         """Fault reset (controlword bit 7 rising) and re-enable every drive.
 
+        A drive that rebooted (boot-up frame after start) or whose heartbeat shows it
+        not OPERATIONAL is configured and enabled from scratch instead.
+
         Blocking (BaseNode402 state changes), used only from the safe state.  canopen's
         ``reset_from_fault`` first waits its whole timeout for the fault to clear before
         it sends the rising edge (its own FIXME), so the edge 0x0000 -> 0x0080 is sent
@@ -422,6 +460,10 @@ class DriveBus:
             with self._lock:
                 had_emcy = bool(state.emcy_active)
                 state.emcy_active.clear()
+                restart = state.rebooted or state.nmt_not_operational >= NMT_BAD_HEARTBEATS
+            if restart or not state.started:
+                self._start_one(state)
+                continue
             node = state.node
             try:
                 if state.role is DriveRole.SINGULATOR:

@@ -177,6 +177,15 @@ class FakeDrive:
             self.statusword = 0x0008
         self.network.send_message(0x80 + self.node_id, struct.pack("<HB5s", code, 1, b"\0" * 5))
 
+    def reboot(self) -> None:
+        """Power-cycle: state machine and targets reset, NMT reset (boot-up frame)."""
+        with self.lock:
+            self.statusword = 0x0040
+            self.controlword = 0
+            self.target = 0
+            self.velocity_mm_s = 0
+        self.node.nmt.send_command(0x81)  # NMT reset node: boot-up [0x00], heartbeat 0
+
     def _run(self) -> None:
         while not self._stop.wait(0.01):
             with self.lock:

@@ -145,3 +145,17 @@ def test_position_unwrap_follows_int32_wraparound(start: int, steps: list[int]) 
         unwrapped = unwrap_int32(previous_raw=raw, raw=new_raw, accumulated=unwrapped)
         raw = new_raw
     assert unwrapped == truth
+
+
+def test_a_rebooted_drive_is_configured_again_on_reset(bench: Bench) -> None:
+    bench.bus.start()
+    c2 = bench.drives[DriveRole.C2]
+    c2.reboot()
+    assert wait_for(
+        lambda: "rebooted" in (bench.bus.actuals(DriveRole.C2, now_s=time.monotonic()).fault or "")
+    )
+    bench.bus.reset_faults()  # full start of node 2: NMT, SDO configuration, enable
+    assert c2.statusword & 0x6F == 0x27
+    assert wait_for(lambda: bench.bus.actuals(DriveRole.C2, now_s=time.monotonic()).fault is None)
+    bench.bus.command_speeds(c1_speed_m_s=0.1, c2_speed_m_s=0.2)
+    assert wait_for(lambda: c2.target == 200)
