@@ -159,6 +159,15 @@ def simulate(
     return out
 
 
+def floor_latency_s(*, threshold_m: float, peak_m_s: float, period_s: float) -> float:
+    """Noise-free latency of a drift threshold: when the slip's own displacement reaches
+    the threshold, plus on average half a poll until the next sample sees it."""
+    t = 0.0
+    while relative_slip(t, 0.0, peak_m_s)[1] < threshold_m and t < 5.0:
+        t += 0.0005
+    return t + 0.5 * period_s
+
+
 def make(kind: str, period_s: float, threshold: float) -> PaperSlipDetector | DriftSlipDetector:
     if kind == "paper":
         return PaperSlipDetector(period_s=period_s, threshold_m_s=threshold, jump_m=0.03)
@@ -187,7 +196,8 @@ def main() -> int:
     )
     header = (
         f"{'t_s ms':>6} {'peak m/s':>8} | {'paper thr':>10} {'lat ms':>7} {'det':>6} "
-        f"{'FA':>3} | {'ours thr':>8} {'lat ms':>7} {'det':>6} {'FA':>3} | {'ratio':>6}"
+        f"{'FA':>3} | {'ours thr':>8} {'lat ms':>7} {'floor':>5} {'det':>6} {'FA':>3} | "
+        f"{'ratio':>6}"
     )
     print(header)
     all_met = True
@@ -258,15 +268,20 @@ def main() -> int:
                 ratio_txt, met = f"{ratio:6.2f}", ratio <= 0.5
             all_met &= met
             p_unit = "m/s"
+            floor = floor_latency_s(threshold_m=thresholds["ours"], peak_m_s=peak, period_s=period)
             print(
                 f"{period * 1e3:6.0f} {peak:8.2f} | {thresholds['paper']:6.3f}{p_unit:>4} "
                 f"{p_mean * 1e3:7.0f} {len(p_lat):3d}/{args.runs:<2d} {p_fa:3d} | "
-                f"{thresholds['ours'] * 1e3:5.1f} mm {o_mean * 1e3:7.0f} "
+                f"{thresholds['ours'] * 1e3:5.1f} mm {o_mean * 1e3:7.0f} {floor * 1e3:5.0f} "
                 f"{len(o_lat):3d}/{args.runs:<2d} {o_fa:3d} | {ratio_txt:>6}"
             )
     print(
         "FA = false alarms (no-slip evaluation runs alarmed + slip runs alarmed before "
         "the onset); 'p n/d' = the paper detector never detected this slip, 'inf' latency"
+    )
+    print(
+        "floor = noise-free latency of our threshold: the slip's own displacement reaching it "
+        "plus half a poll; a detector with this threshold cannot systematically beat it"
     )
     print(f"goal: ours <= 0.5 x paper latency in every cell: {'MET' if all_met else 'NOT MET'}")
     print(f"wall time {time.monotonic() - started:.1f} s")
