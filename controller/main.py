@@ -91,12 +91,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         log.write({"event": "operator_acknowledge", "at_s": clock.now()})
         runtime.core.safety.acknowledge()
 
-    signal.signal(signal.SIGTERM, on_stop)
-    signal.signal(signal.SIGINT, on_stop)
-    signal.signal(signal.SIGUSR1, on_acknowledge)
+    previous = {
+        signal.SIGTERM: signal.signal(signal.SIGTERM, on_stop),
+        signal.SIGINT: signal.signal(signal.SIGINT, on_stop),
+        signal.SIGUSR1: signal.signal(signal.SIGUSR1, on_acknowledge),
+    }
     try:
         runtime.run(max_cycles=args.max_cycles)
     finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         log.close()
     return 0
 

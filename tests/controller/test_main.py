@@ -103,3 +103,48 @@ def test_clean_shutdown_on_signal(server: GatewayServer, tmp_path: Path, signum:
         e for e in events if e["event"] == "signal"
     ).items()
     assert names[-1] == "controller_stopped"
+
+
+def loopback_config(tmp_path: Path, *, port: int, can_interface: str, can_channel: str) -> Path:
+    cfg = with_endpoints(
+        plant_config(),
+        gateway_host="127.0.0.1",
+        gateway_port=port,
+        can_interface=can_interface,
+        can_channel=can_channel,
+    )
+    data = cfg.model_dump(mode="json")
+    data["log"]["path"] = str(tmp_path / "events.jsonl")
+    data["can"]["sdo_timeout_s"] = 0.05
+    path = tmp_path / "controller.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_max_cycles_runs_that_many_polls_and_stops(server: GatewayServer, tmp_path: Path) -> None:
+    path = loopback_config(
+        tmp_path,
+        port=server.port,
+        can_interface="virtual",
+        can_channel=f"cycles-{uuid.uuid4().hex}",
+    )
+    handler_before = signal.getsignal(signal.SIGINT)
+    assert main(["--config", str(path), "--max-cycles", "5"]) == 0
+    assert signal.getsignal(signal.SIGINT) is handler_before  # restored
+    # 5 polls, each writing the output word, plus the final 0 at shutdown
+    assert len(server.writes) == 6
+    assert server.writes[-1] == 0
+    stopped = json.loads((tmp_path / "events.jsonl").read_text().splitlines()[-1])
+    assert stopped["event"] == "controller_stopped"
+    assert stopped["cycles"] == 5
+
+
+def test_missing_can_interface_exits_3_before_any_gateway_traffic(
+    server: GatewayServer, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = loopback_config(
+        tmp_path, port=server.port, can_interface="socketcan", can_channel="nosuchcan0"
+    )
+    assert main(["--config", str(path)]) == 3
+    assert "cannot open CAN socketcan:nosuchcan0" in capsys.readouterr().err
+    assert server.requests == 0

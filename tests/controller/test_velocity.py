@@ -162,3 +162,36 @@ def test_drift_detector_rejects_bad_settings() -> None:
         DriftSlipDetector(threshold_m=0.0)
     with pytest.raises(ControllerError):
         DriftSlipDetector(threshold_m=0.01, reference_samples=0)
+
+
+@given(st.floats(0.05, 2.0), st.floats(0.0, 0.3), st.sampled_from([0.01, 0.02, 0.04]))
+def test_paper_detector_is_exact_and_quiet_on_unquantized_motion(
+    speed: float, offset: float, period: float
+) -> None:
+    # Without quantization (5) is exact on constant speed, so (6) never fires.
+    det = PaperSlipDetector(period_s=period, threshold_m_s=0.01, jump_m=1.0)
+    for k in range(10):
+        out = det.update(
+            now_s=k * period,
+            leading_m=offset + speed * k * period,
+            trailing_m=None,
+            belt_speed_m_s=speed,
+        )
+        if out.object_speed_m_s is not None:
+            assert out.object_speed_m_s == pytest.approx(speed, abs=1e-9)
+        assert not out.slipping
+
+
+@given(st.floats(0.05, 2.0), st.floats(0.1, 0.5))
+def test_paper_detector_sees_a_relative_speed_above_v_m(speed: float, rel: float) -> None:
+    det = PaperSlipDetector(period_s=T, threshold_m_s=0.05, jump_m=1.0)
+    outs = [
+        det.update(
+            now_s=k * T,
+            leading_m=0.1 + (speed - rel) * k * T,
+            trailing_m=None,
+            belt_speed_m_s=speed,
+        )
+        for k in range(5)
+    ]
+    assert all(o.slipping for o in outs[2:])
