@@ -246,6 +246,7 @@ class CanConfig(_Frozen):
     tpdo_event_timer_ms: int = Field(default=10, ge=1, le=65535)
     heartbeat_producer_ms: int = Field(default=100, ge=1, le=65535)
     heartbeat_timeout_s: PositiveS = 0.5
+    tpdo_timeout_s: PositiveS = 0.25
     sdo_timeout_s: PositiveS = 0.3
     enable_timeout_s: PositiveS = 2.0
     safe_stop_decel_m_s2: PositiveS = 1.0

@@ -191,6 +191,7 @@ class _DriveState:
     nmt_state: int | None = None
     nmt_not_operational: int = 0
     rebooted: bool = False
+    last_tpdo_at_s: float | None = None
 
 
 def unwrap_int32(*, previous_raw: int | None, raw: int, accumulated: int) -> int:
@@ -275,6 +276,14 @@ class DriveBus:
 
         return on_heartbeat
 
+    def _tpdo_callback(self, state: _DriveState) -> Callable[[Any], None]:
+        def on_tpdo(pdo_map: Any) -> None:
+            del pdo_map
+            with self._lock:
+                state.last_tpdo_at_s = self._clock()
+
+        return on_tpdo
+
     def _emcy_callback(self, state: _DriveState) -> Callable[[Any], None]:
         def on_emcy(entry: Any) -> None:
             with self._lock:
@@ -323,6 +332,7 @@ class DriveBus:
             if not state.state_machine_ready:
                 # Once per node: it subscribes the TPDOs and adds BaseNode402's callback.
                 node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
+                node.tpdo[1].add_callback(self._tpdo_callback(state))
                 state.state_machine_ready = True
             # BaseNode402 reads the state from the last TPDO: wait for a fresh one so it
             # does not start from a stale or all-zero ("not ready") statusword.
@@ -401,6 +411,7 @@ class DriveBus:
             heartbeat_at = state.last_heartbeat_at_s
             emcy = list(state.emcy_active)
             rebooted, nmt_state = state.rebooted, state.nmt_state
+            tpdo_at = state.last_tpdo_at_s
             # Two heartbeats in a row: one frame in flight across the NMT start must
             # not count.
             not_operational = state.nmt_not_operational >= NMT_BAD_HEARTBEATS
@@ -413,6 +424,8 @@ class DriveBus:
             fault = f"statusword 0x{statusword:04X} (FAULT)"
         elif emcy:
             fault = ", ".join(emcy)
+        elif tpdo_at is not None and now_s - tpdo_at > self._config.tpdo_timeout_s:
+            fault = f"TPDO1 stale for {now_s - tpdo_at:.3f} s (statusword and actuals)"
         heartbeat_ok = heartbeat_at is not None and (
             now_s - heartbeat_at <= self._config.heartbeat_timeout_s
         )

@@ -80,6 +80,7 @@ can:
   tpdo_event_timer_ms: 10
   heartbeat_producer_ms: 100
   heartbeat_timeout_s: 0.5
+  tpdo_timeout_s: 0.25           # TPDO1 older than this: the drive's actual values are stale
   sdo_timeout_s: 0.3
   enable_timeout_s: 2.0
   safe_stop_decel_m_s2: 1.0      # 0x6084 profile deceleration: the safe-state ramp

@@ -140,6 +140,7 @@ class FakeDrive:
         self.position_um = 0
         self.set_points: list[int] = []
         self.faulted = False
+        self.tpdo_paused = False
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"fake-drive-{node_id}", daemon=True)
@@ -193,6 +194,8 @@ class FakeDrive:
                     self.velocity_mm_s = self.target if self.statusword & 0x6F == 0x27 else 0
                     self.position_um += self.velocity_mm_s * 10  # 10 ms at mm/s -> um
                 sw, vel, pos = self.statusword, self.velocity_mm_s, self.position_um
+                if self.tpdo_paused:
+                    continue
             try:
                 if self.role is DriveRole.SINGULATOR:
                     self.network.send_message(0x180 + self.node_id, struct.pack("<Hi", sw, pos))

@@ -159,3 +159,15 @@ def test_a_rebooted_drive_is_configured_again_on_reset(bench: Bench) -> None:
     assert wait_for(lambda: bench.bus.actuals(DriveRole.C2, now_s=time.monotonic()).fault is None)
     bench.bus.command_speeds(c1_speed_m_s=0.1, c2_speed_m_s=0.2)
     assert wait_for(lambda: c2.target == 200)
+
+
+def test_stale_tpdo_is_a_drive_fault(bench: Bench) -> None:
+    bench.bus.start()
+    assert wait_for(lambda: bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).fault is None)
+    bench.drives[DriveRole.C1].tpdo_paused = True  # heartbeat goes on, TPDOs stop
+    assert wait_for(
+        lambda: "stale" in (bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).fault or "")
+    )
+    assert bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).heartbeat_ok
+    bench.drives[DriveRole.C1].tpdo_paused = False
+    assert wait_for(lambda: bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).fault is None)
