@@ -30,6 +30,8 @@ from rig.scenario import (
     CycleTime,
     Expectation,
     NoFalseSlipAlarm,
+    PlatformIdentified,
+    ProfileError,
     RealTime,
     Recovery,
     SafeState,
@@ -403,6 +405,10 @@ def verdict(expectation: Expectation, metrics: dict[str, Any]) -> Verdict:
             passed=value is not None and value <= e.within_s,
             why=e.why,
         )
+    if isinstance(e, ProfileError):
+        return _profile_verdict(e, metrics)
+    if isinstance(e, PlatformIdentified):
+        return _platform_verdict(e, metrics)
     assert isinstance(e, RealTime)
     rt = metrics["real_time"]
     lag = rt.get("plant_lag_p99_s")
@@ -425,6 +431,79 @@ def verdict(expectation: Expectation, metrics: dict[str, Any]) -> Verdict:
         measured=f"lag p99 {_fmt(lag, 'ms', 1e3)}, poll p50 "
         f"{_fmt(target, 'ms', 1e3)} p99 {_fmt(period['p99'], 'ms', 1e3)}",
         passed=ok,
+        why=e.why,
+    )
+
+
+def _profile_verdict(e: ProfileError, metrics: dict[str, Any]) -> Verdict:
+    errors = metrics.get("profile_errors_m", {})
+    a, b, c = (errors.get(k, []) for k in ("DC-A", "DC-B", "DC-C"))
+    limit = (
+        f"DC-C <= {e.dc_c_max_m * 1e3:.1f} mm; DC-A last >= {e.dc_a_growth:g} x DC-C "
+        f"max and growing; DC-B after the slip >= {e.dc_b_min_m * 1e3:.0f} mm, steady within "
+        f"{e.dc_b_steady_m * 1e3:.0f} mm"
+    )
+    if not (a and b and c):
+        return Verdict(
+            requirement="profile error (Fig. 4)",
+            limit=limit,
+            measured="the LAV saw no object",
+            passed=False,
+            why=e.why,
+        )
+    c_max = max(c)
+    # "after the slip": the columns imaged once the last true slip had ended
+    times = metrics.get("profile_times_s", [])
+    slip_end = max((ev["end_s"] for ev in metrics["slip_events"]), default=None)
+    after = [i for i, t in enumerate(times) if slip_end is not None and t > slip_end]
+    if not after:
+        return Verdict(
+            requirement="profile error (Fig. 4)",
+            limit=limit,
+            measured="no column imaged after the slip ended",
+            passed=False,
+            why=e.why,
+        )
+    b_tail = [b[i] for i in after]
+    ok_c = c_max <= e.dc_c_max_m
+    ok_a = a[-1] >= e.dc_a_growth * c_max and a[-1] > a[after[0]]
+    ok_b = min(b_tail) >= e.dc_b_min_m and max(b_tail) - min(b_tail) <= e.dc_b_steady_m
+    measured = (
+        f"DC-C max {c_max * 1e3:.1f} mm; DC-A {a[after[0]] * 1e3:.1f} -> "
+        f"{a[-1] * 1e3:.1f} mm; DC-B after the slip {min(b_tail) * 1e3:.1f}.."
+        f"{max(b_tail) * 1e3:.1f} mm"
+    )
+    return Verdict(
+        requirement="profile error (Fig. 4)",
+        limit=limit,
+        measured=measured,
+        passed=ok_c and ok_a and ok_b,
+        why=e.why,
+    )
+
+
+def _platform_verdict(e: PlatformIdentified, metrics: dict[str, Any]) -> Verdict:
+    ident = metrics.get("platform_identification")
+    limit = f"m_p {e.mass_kg:g} kg and c {e.damping_N_s_m:g} N s/m within {e.tolerance * 100:.0f} %"
+    if not ident or "error" in ident:
+        return Verdict(
+            requirement="platform identified",
+            limit=limit,
+            measured=str((ident or {}).get("error", "no identification")),
+            passed=False,
+            why=e.why,
+        )
+    dm = ident["mass_kg"] / e.mass_kg - 1
+    dc = ident["damping_N_s_m"] / e.damping_N_s_m - 1
+    measured = (
+        f"m_p {ident['mass_kg']:.4f} kg ({dm * 100:+.1f} %), c "
+        f"{ident['damping_N_s_m']:.4f} N s/m ({dc * 100:+.1f} %)"
+    )
+    return Verdict(
+        requirement="platform identified",
+        limit=limit,
+        measured=measured,
+        passed=abs(dm) <= e.tolerance and abs(dc) <= e.tolerance,
         why=e.why,
     )
 
@@ -460,9 +539,37 @@ def rig_verdicts(metrics: dict[str, Any], data: RunData) -> list[Verdict]:
     return out
 
 
+def analyses(data: RunData, scenario: Scenario) -> dict[str, Any]:
+    """The paper analyses the scenario's expectations ask for (rig.analysis)."""
+    from controller.errors import ControllerError
+    from rig import analysis
+
+    out: dict[str, Any] = {}
+    for e in scenario.expect:
+        if isinstance(e, ProfileError):
+            prof = analysis.profile_errors(data, object_index=e.object)
+            out["profile_errors_m"] = prof.errors_m
+            out["profile_times_s"] = prof.times_s
+        if isinstance(e, PlatformIdentified):
+            try:
+                ident = analysis.platform_identification(data, spring_N_m=e.spring_N_m)
+                out["platform_identification"] = {
+                    "mass_kg": ident.mass_kg,
+                    "damping_N_s_m": ident.damping_N_s_m,
+                    "damping_ratio": ident.damping_ratio,
+                    "damped_period_s": ident.damped_period_s,
+                    "delta": ident.delta,
+                    "peaks": [[p.at_s, p.value_m] for p in ident.peaks],
+                }
+            except ControllerError as exc:
+                out["platform_identification"] = {"error": str(exc)}
+    return out
+
+
 def evaluate(out: Path, scenario: Scenario) -> Evaluation:
     data = load_run(out)
     metrics = compute(data, scenario)
+    metrics.update(analyses(data, scenario))
     verdicts = rig_verdicts(metrics, data) + [verdict(e, metrics) for e in scenario.expect]
     return Evaluation(metrics=metrics, verdicts=verdicts)
 

@@ -27,6 +27,7 @@ from rig.scenario import (
     DriftFault,
     DriveFrozenVelocityFault,
     DriveHeartbeatStopFault,
+    DriveLocalSpeedFault,
     DriveTripFault,
     Fault,
     FreezeInputsFault,
@@ -70,6 +71,8 @@ class FaultTargets:
     bus_faults: Any  # emulators.can_faults.BusFaults
     drives: Mapping[int, Cia402Drive]
     set_plant_inputs: Callable[[Mapping[str, float | int | bool]], None]
+    # hold a conveyor drive's plant command at a speed (m/s), or release it (None)
+    override_drive_speed: Callable[[int, float | None], None]
     now_s: Callable[[], float]
     seed: int = 0
 
@@ -239,6 +242,10 @@ class FaultScheduler:
             beam_input = f"{fault.array}_stuck_{which}_beam"
             t.set_plant_inputs({beam_input: fault.beam})
             return lambda: t.set_plant_inputs({beam_input: 0})
+        if isinstance(fault, DriveLocalSpeedFault):
+            node_id = fault.node
+            t.override_drive_speed(node_id, fault.speed_m_s)
+            return lambda: t.override_drive_speed(node_id, None)
         if isinstance(fault, PlantInputFault):
             t.set_plant_inputs(fault.values)
             return None

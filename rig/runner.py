@@ -89,9 +89,14 @@ def controller_config_for(
 
 def geometry_parameters(config: ControllerConfig) -> dict[str, Value]:
     """Plant sensor and drum geometry that matches what the controller is configured
-    for: the controller's LAH1 frame origin sits at PLANT_X_ORIGIN_M on the plant's x."""
+    for. The controller's LAH1 frame (its E_D, its LAV position) starts at
+    PLANT_X_ORIGIN_M on the plant's x; the drum stands just downstream of E_D, so that a
+    front at E_D is within a finger's reach; LAH2 watches C2 (the controller tracks C2's
+    objects with it), its frame starting 50 mm after the C2 entry."""
     s = config.sensors
     e_d_m = PLANT_X_ORIGIN_M + config.singulation.e_d_m
+    c1_end_m = e_d_m + 0.05
+    c2_entry_m = c1_end_m + 0.2
     return {
         "lah1_beams": s.lah1.beams,
         "lah1_pitch_m": s.lah1.pitch_m,
@@ -99,15 +104,14 @@ def geometry_parameters(config: ControllerConfig) -> dict[str, Value]:
         "lah1_height_m": s.lah1.height_m,
         "lah2_beams": s.lah2.beams,
         "lah2_pitch_m": s.lah2.pitch_m,
-        "lah2_x_m": PLANT_X_ORIGIN_M + s.lah2.first_beam_m,
+        "lah2_x_m": c2_entry_m + 0.05 + s.lah2.first_beam_m,
         "lah2_height_m": s.lah2.height_m,
         "lav_beams": s.lav.beams,
         "lav_pitch_m": s.lav.pitch_m,
         "lav_x_m": PLANT_X_ORIGIN_M + s.lav.x_m,
         "lav_height_m": s.lav.first_beam_m,
-        # the drum stands just downstream of E_D: a front at E_D is in the finger's reach
-        "c1_end_m": e_d_m + 0.05,
-        "c2_entry_m": e_d_m + 0.25,
+        "c1_end_m": c1_end_m,
+        "c2_entry_m": c2_entry_m,
         "singulator_reach_m": 0.12,
     }
 
@@ -144,12 +148,25 @@ class _PlantPort:
 
     def __init__(self, locked: LockedPlant) -> None:
         self.locked = locked
+        # inputs held by a drive_local_speed fault: the drive's own command is ignored
+        self.overrides: dict[str, float] = {}
+
+    def override(self, node_id: int, speed_m_s: float | None) -> None:
+        name = {1: "c1_speed_cmd_m_s", 2: "c2_speed_cmd_m_s"}[node_id]
+        if speed_m_s is None:
+            self.overrides.pop(name, None)
+        else:
+            self.overrides[name] = speed_m_s
+            self._set(name, speed_m_s)
 
     def advance_to(self, *, t_s: float) -> None:
         if self.locked.started:
             self.locked.advance_to_now()
 
     def set_input(self, *, name: str, value: float) -> None:
+        self._set(name, self.overrides.get(name, value))
+
+    def _set(self, name: str, value: float) -> None:
         if self.locked.started:
             self.locked.set_inputs({name: value})
         else:
@@ -315,6 +332,7 @@ async def run_scenario(
                 bus_faults=hub.faults,
                 drives=by_node,
                 set_plant_inputs=set_plant_inputs,
+                override_drive_speed=port.override,
                 now_s=clock.now_s,
                 seed=scenario.seed,
             ),

@@ -246,6 +246,15 @@ class BeamStuckFault(_Fault):
     beam: int = Field(ge=1)
 
 
+class DriveLocalSpeedFault(_Fault):
+    """The conveyor drive runs at ``speed_m_s`` whatever the bus commands (a drive in
+    local mode: an operator's jog, or a test programme such as Example 1's step)."""
+
+    kind: Literal["drive_local_speed"]
+    node: Literal[1, 2]
+    speed_m_s: float
+
+
 class PlantInputFault(_Fault):
     """Set plant inputs directly (e.g. an object's walking speed)."""
 
@@ -275,7 +284,8 @@ Fault = Annotated[
     | DriveFrozenVelocityFault
     | DriveHeartbeatStopFault
     | BeamStuckFault
-    | PlantInputFault,
+    | PlantInputFault
+    | DriveLocalSpeedFault,
     Field(discriminator="kind"),
 ]
 
@@ -331,6 +341,27 @@ class SensorFault(_Expect):
     within_s: PositiveS
 
 
+class ProfileError(_Expect):
+    """Example 1 / Fig. 4: the x-error of the LAV profile for DC-A, DC-B and DC-C."""
+
+    kind: Literal["profile_error"]
+    object: int = 1
+    dc_c_max_m: Positive  # DC-C stays within this (sensor resolution)
+    dc_a_growth: Positive = 2.0  # DC-A's last error is at least this many times DC-C's max
+    dc_b_min_m: Positive = 0.005  # DC-B keeps an error of at least this after the slip
+    dc_b_steady_m: Positive = 0.01  # and it varies by no more than this over the last half
+
+
+class PlatformIdentified(_Expect):
+    """Example 2: m_p and c by log decrement from LAH2 within a relative tolerance."""
+
+    kind: Literal["platform_identified"]
+    mass_kg: Positive
+    damping_N_s_m: Positive
+    spring_N_m: Positive  # k, known to the engineer (Table V)
+    tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.05
+
+
 class RealTime(_Expect):
     kind: Literal["real_time"]
     max_plant_lag_s: PositiveS = 0.005
@@ -346,7 +377,9 @@ Expectation = Annotated[
     | SafeState
     | Recovery
     | SensorFault
-    | RealTime,
+    | RealTime
+    | ProfileError
+    | PlatformIdentified,
     Field(discriminator="kind"),
 ]
 
@@ -465,12 +498,15 @@ def plant_parameters(scenario: Scenario) -> dict[str, float | int | bool]:
             assert obj.gap_m is not None
             front_m = front_m - previous_length_m - obj.gap_m
         previous_length_m = obj.length_m
+        # on the platform, positions are given with the platform at rest: they move with
+        # its initial displacement
+        shift_m = plant.platform.x0_m if plant.surface == "platform" else 0.0
         params.update(
             {
                 f"obj{k}_shape": SHAPES[obj.shape],
                 f"obj{k}_length_m": obj.length_m,
                 f"obj{k}_height_m": obj.height_m,
-                f"obj{k}_x0_m": front_m,
+                f"obj{k}_x0_m": front_m + shift_m,
                 f"obj{k}_mass_kg": obj.mass_kg,
                 f"obj{k}_mu_s": obj.mu_s,
                 f"obj{k}_mu_k": obj.mu_k,
