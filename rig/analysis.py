@@ -146,6 +146,16 @@ def profile_errors(data: RunData, *, object_index: int = 1) -> ProfileErrors:
     return ProfileErrors(times_s=[times[i] for i in used], errors_m=result)
 
 
+def lost_travel_m(data: RunData, *, object_index: int = 1) -> float:
+    """Truth: how far the object fell behind the belt while it slipped (m), the integral
+    of belt speed minus object speed over its slipping samples."""
+    t = data.trace["plant_time_s"]
+    rel = data.trace["c1_speed_m_s"] - data.trace[f"obj{object_index}_speed_m_s"]
+    slipping = data.trace[f"obj{object_index}_slipping"].astype(bool)
+    dt = np.diff(t, prepend=t[0])
+    return float(np.sum(rel * dt * slipping))
+
+
 def platform_positions(data: RunData) -> tuple[list[float], list[float]]:
     """Platform displacement seen by LAH2 (mean of its two edges, the two rods), from
     rest; the rest position comes from the first peak-trough-peak triple, which is

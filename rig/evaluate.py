@@ -440,8 +440,8 @@ def _profile_verdict(e: ProfileError, metrics: dict[str, Any]) -> Verdict:
     a, b, c = (errors.get(k, []) for k in ("DC-A", "DC-B", "DC-C"))
     limit = (
         f"DC-C <= {e.dc_c_max_m * 1e3:.1f} mm; DC-A last >= {e.dc_a_growth:g} x DC-C "
-        f"max and growing; DC-B after the slip >= {e.dc_b_min_m * 1e3:.0f} mm, steady within "
-        f"{e.dc_b_steady_m * 1e3:.0f} mm"
+        f"max and growing; DC-B after the slip within {e.dc_b_steady_m * 1e3:.0f} mm of the "
+        "travel the slip lost"
     )
     if not (a and b and c):
         return Verdict(
@@ -467,11 +467,12 @@ def _profile_verdict(e: ProfileError, metrics: dict[str, Any]) -> Verdict:
     b_tail = [b[i] for i in after]
     ok_c = c_max <= e.dc_c_max_m
     ok_a = a[-1] >= e.dc_a_growth * c_max and a[-1] > a[after[0]]
-    ok_b = min(b_tail) >= e.dc_b_min_m and max(b_tail) - min(b_tail) <= e.dc_b_steady_m
+    lost_m = float(metrics.get("profile_slip_lost_travel_m", 0.0))
+    ok_b = max(abs(x - lost_m) for x in b_tail) <= e.dc_b_steady_m
     measured = (
         f"DC-C max {c_max * 1e3:.1f} mm; DC-A {a[after[0]] * 1e3:.1f} -> "
         f"{a[-1] * 1e3:.1f} mm; DC-B after the slip {min(b_tail) * 1e3:.1f}.."
-        f"{max(b_tail) * 1e3:.1f} mm"
+        f"{max(b_tail) * 1e3:.1f} mm, lost travel {lost_m * 1e3:.1f} mm"
     )
     return Verdict(
         requirement="profile error (Fig. 4)",
@@ -550,6 +551,7 @@ def analyses(data: RunData, scenario: Scenario) -> dict[str, Any]:
             prof = analysis.profile_errors(data, object_index=e.object)
             out["profile_errors_m"] = prof.errors_m
             out["profile_times_s"] = prof.times_s
+            out["profile_slip_lost_travel_m"] = analysis.lost_travel_m(data, object_index=e.object)
         if isinstance(e, PlatformIdentified):
             try:
                 ident = analysis.platform_identification(data, spring_N_m=e.spring_N_m)

@@ -348,8 +348,8 @@ class ProfileError(_Expect):
     object: int = 1
     dc_c_max_m: Positive  # DC-C stays within this (sensor resolution)
     dc_a_growth: Positive = 2.0  # DC-A's last error is at least this many times DC-C's max
-    dc_b_min_m: Positive = 0.005  # DC-B keeps an error of at least this after the slip
-    dc_b_steady_m: Positive = 0.01  # and it varies by no more than this over the last half
+    # after the slip DC-B's error stays within this of the travel the slip lost (truth)
+    dc_b_steady_m: Positive = 0.005
 
 
 class PlatformIdentified(_Expect):

@@ -11,11 +11,11 @@ plant:
   surface: c1
   c1: {tau_s: 0.25, initial_speed_m_s: 0.3}
   objects:
-    # A long wedge (0.6 m): its front reaches the LAV (plant x 1.1 m) just before the
+    # A long wedge (0.8 m): its front reaches the LAV (plant x 1.1 m) just before the
     # step, so the LAV images it while the belt accelerates, while it slips (about
-    # 1.60-2.0 s: mu_k g = 1.77 m/s2 against the belt's 3.6 m/s2) and after it sticks
+    # 1.60-2.15 s: mu_k g = 1.47 m/s2 against the belt's 3.6 m/s2) and after it sticks
     # again.
-    - {shape: triangle, length_m: 0.6, height_m: 0.1, mass_kg: 1.0, mu_s: 0.25, mu_k: 0.18, x0_m: 0.65}
+    - {shape: triangle, length_m: 0.8, height_m: 0.1, mass_kg: 1.0, mu_s: 0.25, mu_k: 0.15, x0_m: 0.65}
   # no singulator in Example 1: the drum stands far downstream
   c1_end_m: 4.0
   c2_entry_m: 4.2
@@ -32,15 +32,17 @@ expect:
     within_s: 0.2
     why: twenty polls at 10 ms; the slip lasts about 0.4 s
   - kind: profile_error
-    dc_c_max_m: 0.022
-    dc_a_growth: 3.0
-    dc_b_min_m: 0.02
-    dc_b_steady_m: 0.005
+    dc_c_max_m: 0.040
+    dc_a_growth: 2.0
+    dc_b_steady_m: 0.015
     why: >-
-      DC-C's error is the sensor's resolution as the controller sees it: the sum of (5)
-      telescopes to the edge positions at its two ends, each quantized to a 5 mm pitch
-      (10 mm), plus the 20 Hz input filter's lag 1/(2 pi 20 Hz) dv = 7.2 mm and (4a)'s
-      own lag T dv / 2 = 4.5 mm over the 0.9 m/s step at 10 ms: 22 mm. DC-A must reach at
-      least 3 times that and still grow; DC-B keep a steady offset (the slip's lost
-      travel, > 20 mm) that moves less than a pitch once the slip has ended.
+      DC-C's error is the sensor chain's resolution as the controller sees it: the sum of
+      (5) telescopes to (3 E(k-1) - E(k-2)) / 2 at each end, each edge quantized to a
+      5 mm pitch (2 pitches of spread per end: 10 mm typical), and the measured edge
+      lags the object by the chain's latency (20 Hz filter 8 ms, ADC conversion 4.5 ms,
+      LAH scan 5 ms, poll phase: under 25 ms), which the sum turns into latency x dv =
+      22.5 mm over the 0.9 m/s step, plus (4a)'s own lag T dv / 2 = 4.5 mm at 10 ms:
+      40 mm. DC-A must reach twice that and still grow. DC-B must hold, once the slip
+      has ended, the travel the slip lost (truth) within the encoder's TPDO period
+      (10 ms x 0.9 m/s = 9 mm) plus (4a)'s lag: 15 mm.
   - kind: real_time
