@@ -509,6 +509,14 @@ def _platform_verdict(e: PlatformIdentified, metrics: dict[str, Any]) -> Verdict
     )
 
 
+def cut_short_reason(run: dict[str, Any]) -> str:
+    """Why a run did not complete, also for a rig that was killed (run.json left as it
+    was while running)."""
+    if run.get("reason"):
+        return str(run["reason"])
+    return f"the rig stopped without finishing (run.json left in state {run.get('state')!r})"
+
+
 def rig_verdicts(metrics: dict[str, Any], data: RunData) -> list[Verdict]:
     """What every run must show before any of its figures count."""
     rt = metrics["real_time"]
@@ -533,7 +541,7 @@ def rig_verdicts(metrics: dict[str, Any], data: RunData) -> list[Verdict]:
         Verdict(
             requirement="run complete",
             limit="ran to its end",
-            measured="complete" if data.complete else f"cut short: {data.run.get('reason')}",
+            measured="complete" if data.complete else f"cut short: {cut_short_reason(data.run)}",
             passed=data.complete,
         )
     )

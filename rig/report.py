@@ -14,7 +14,7 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 
-from rig.evaluate import RunData, load_run, output_bit
+from rig.evaluate import RunData, cut_short_reason, load_run, output_bit
 
 
 @dataclass(frozen=True, kw_only=True)

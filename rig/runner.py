@@ -177,10 +177,15 @@ class _PlantPort:
 
 
 def _controller_command(config_path: Path) -> list[str]:
+    """The production controller on the rig's config, through rig.child so that it
+    dies with the rig."""
     script = shutil.which("singulator-controller")
-    if script:
-        return [script, "--config", str(config_path)]
-    return [sys.executable, "-m", "controller.main", "--config", str(config_path)]
+    program = (
+        [script, "--config", str(config_path)]
+        if script
+        else [sys.executable, "-m", "controller.main", "--config", str(config_path)]
+    )
+    return [sys.executable, "-m", "rig.child", "--", *program]
 
 
 class _Progress:
