@@ -130,7 +130,7 @@ def write_run_report(folder: Path) -> Path:
         if metrics["complete"]
         else (
             f"<p class='banner fail'>This run was cut short: "
-            f"{html.escape(str(data.run.get('reason')))}</p>"
+            f"{html.escape(cut_short_reason(data.run))}</p>"
         )
     )
     body = f"""<!doctype html><html><head><meta charset="utf-8">
