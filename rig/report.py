@@ -79,6 +79,21 @@ def plot_run(data: RunData, metrics: dict[str, Any], folder: Path) -> list[Path]
     plt.close(fig)
     paths.append(path)
 
+    profile = metrics.get("profile_errors_m")
+    if profile and metrics.get("profile_times_s"):
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for label, values in profile.items():
+            ax.plot(metrics["profile_times_s"], np.asarray(values) * 1e3, marker=".", label=label)
+        ax.set_xlabel("plant time (s)")
+        ax.set_ylabel("x-error (mm)")
+        ax.set_title("LAV profile x-error per design configuration (Fig. 4d)")
+        ax.legend()
+        fig.tight_layout()
+        path = folder / "plot_profile_error.png"
+        fig.savefig(path, dpi=80)
+        plt.close(fig)
+        paths.append(path)
+
     errors = metrics["trigger_error_m"]
     if errors:
         fig, ax = plt.subplots(figsize=(6, 3))
@@ -108,6 +123,9 @@ def _table(expectations: list[dict[str, Any]]) -> str:
         "<th>verdict</th><th>margin / note</th></tr>" + "".join(rows) + "</table>"
     )
 
+
+# marks each plot once the browser has decoded it: a headless browser test reads it back
+IMG_LOADED = "onload=\"this.dataset.loaded='yes'\""
 
 STYLE = """<style>
 body{font-family:sans-serif;margin:2em;max-width:70em}
@@ -145,7 +163,7 @@ poll period p50 {(rt["poll_period_s"]["p50"] or 0) * 1e3:.1f} ms, p99
 {(rt["poll_period_s"]["p99"] or 0) * 1e3:.1f} ms; gateway response p99
 {(rt["gateway_response_s"]["p99"] or 0) * 1e3:.2f} ms.</p>
 <h2>Plots</h2>
-{"".join(f"<p><img src='{p.name}' alt='{p.stem}'></p>" for p in plots)}
+{"".join(f"<p><img src='{p.name}' alt='{p.stem}' {IMG_LOADED}></p>" for p in plots)}
 <h2>Files</h2><p>metrics.json, trace.parquet, modbus.jsonl, can.asc, can.jsonl,
 outputs.jsonl, events.jsonl, controller.yaml, controller.log</p>
 </body></html>"""
@@ -170,7 +188,8 @@ def write_suite_report(folder: Path, runs: list[RunSummary]) -> Path:
     for r in runs:
         plots = sorted((folder / r.folder.name).glob("plot_*.png"))
         imgs = "".join(
-            f"<img src='{r.folder.name}/{p.name}' alt='{p.stem}' width='600'>" for p in plots
+            f"<img src='{r.folder.name}/{p.name}' alt='{p.stem}' width='600' {IMG_LOADED}>"
+            for p in plots
         )
         sections.append(f"<h2>{html.escape(r.name)}</h2>{_table(r.expectations)}{imgs}")
     total = sum(1 for r in runs if r.passed)
