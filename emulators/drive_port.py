@@ -16,53 +16,17 @@ built-in stand-in (one first-order lag per axis) for standalone use and tests.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Protocol
 
+from rig.clock import Clock, ManualClock, MonotonicClock
 from rig.errors import RigError
+
+__all__ = ["Clock", "ManualClock", "MonotonicClock"]  # the rig's clock, re-exported
 
 
 class PlantPortError(RigError):
     """The plant port was asked for a variable it does not have, or to run backwards."""
-
-
-class Clock(Protocol):
-    """A monotonic clock, in seconds. Injected wherever time is needed."""
-
-    def now_s(self) -> float:
-        """The current instant, s, on a monotonic time base."""
-        ...
-
-
-class MonotonicClock:
-    """The process's one reader of ``time.monotonic()``."""
-
-    def now_s(self) -> float:
-        """The current instant, s (``time.monotonic()``)."""
-        return time.monotonic()
-
-
-class ManualClock:
-    """A clock that only moves when told to (tests, lock-step runs)."""
-
-    def __init__(self, *, start_s: float = 0.0) -> None:
-        self._now_s = start_s
-
-    def now_s(self) -> float:
-        """The current instant, s."""
-        return self._now_s
-
-    def advance(self, *, by_s: float) -> float:
-        """Move the clock forward by ``by_s`` seconds and return the new instant.
-
-        Raises:
-            PlantPortError: ``by_s`` is negative (a monotonic clock never goes back).
-        """
-        if by_s < 0.0:
-            raise PlantPortError(f"a monotonic clock cannot go back by {by_s} s")
-        self._now_s += by_s
-        return self._now_s
 
 
 class PlantPort(Protocol):

@@ -12,7 +12,7 @@ import numpy as np
 
 from rig.errors import RigError
 from rig.setups import SETUPS, example2
-from rig.simulate import simulate
+from rig.simulate import simulate, write_csv
 
 
 def register(subparsers: Any) -> None:
@@ -68,15 +68,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         sys.stderr.write("\n")
     args.out.mkdir(parents=True, exist_ok=True)
     names = data.dtype.names or ()
-    csv_path = args.out / f"{setup.name}.csv"
-    np.savetxt(
-        csv_path,
-        np.column_stack([data[n].astype(float) for n in names]),
-        delimiter=",",
-        header=",".join(names),
-        comments="",
-        fmt="%.9g",
-    )
+    csv_path = write_csv(args.out / f"{setup.name}.csv", data)
     t = data["time_s"]
     print(f"  simulated {t[-1]:.3f} s of plant time at {t[1] - t[0]:.4f} s output steps")
     k_objects = sorted(

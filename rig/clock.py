@@ -9,6 +9,8 @@ from __future__ import annotations
 import time
 from typing import Protocol
 
+from rig.errors import RigError
+
 
 class Clock(Protocol):
     def now_s(self) -> float:
@@ -24,15 +26,18 @@ class MonotonicClock:
 
 
 class ManualClock:
-    """A clock that moves only when told to (for tests)."""
+    """A clock that moves only when told to (tests, lock-step runs)."""
 
-    def __init__(self, start_s: float = 0.0) -> None:
+    def __init__(self, *, start_s: float = 0.0) -> None:
         self._now_s = start_s
 
     def now_s(self) -> float:
         return self._now_s
 
-    def advance(self, seconds: float) -> None:
-        if seconds < 0:
-            raise ValueError(f"a monotonic clock cannot go back ({seconds} s)")
-        self._now_s += seconds
+    def advance(self, *, by_s: float) -> float:
+        """Move forward by ``by_s`` seconds; returns the new instant. Raises RigError
+        for a negative step (a monotonic clock never goes back)."""
+        if by_s < 0:
+            raise RigError(f"a monotonic clock cannot go back by {by_s} s")
+        self._now_s += by_s
+        return self._now_s

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from rig.setups import Setup, example1, example2, example3
-from rig.simulate import simulate
+from rig.simulate import simulate, write_csv
 
 REFERENCE_DIR = Path(__file__).resolve().parent.parent / "fmu" / "reference"
 INTERVAL_S = 0.01
@@ -37,18 +37,9 @@ def path_for(setup: Setup) -> Path:
 
 def write(setup: Setup) -> Path:
     data = compute(setup)
-    names = data.dtype.names or ()
     path = path_for(setup)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(
-        path,
-        np.column_stack([data[n].astype(float) for n in names]),
-        delimiter=",",
-        header=",".join(names),
-        comments="",
-        fmt="%.12g",
-    )
-    return path
+    return write_csv(path, data, significant_digits=12)
 
 
 def load(path: Path) -> np.ndarray:

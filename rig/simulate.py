@@ -60,3 +60,17 @@ def simulate(
             if progress and n % 500 == 0:
                 progress(plant.time_s, setup.stop_time_s)
     return data
+
+
+def write_csv(path: Path, data: np.ndarray, *, significant_digits: int = 9) -> Path:
+    """A structured array as CSV with a header row of its field names."""
+    names = data.dtype.names or ()
+    np.savetxt(
+        path,
+        np.column_stack([data[n].astype(float) for n in names]),
+        delimiter=",",
+        header=",".join(names),
+        comments="",
+        fmt=f"%.{significant_digits}g",
+    )
+    return path

@@ -20,9 +20,9 @@ def test_reads_see_the_plant_at_the_clock_instant(fmu_path: Path) -> None:
     with Plant(fmu_path, parameters={"n_objects": 0}) as plant:
         locked = LockedPlant(plant, clock=clock)
         locked.start()
-        clock.advance(0.1)
+        clock.advance(by_s=0.1)
         assert locked.set_inputs({"c1_speed_cmd_m_s": 1.0}) == pytest.approx(0.1)
-        clock.advance(0.25)
+        clock.advance(by_s=0.25)
         speed = locked.read(["c1_speed_m_s"])["c1_speed_m_s"]
         assert plant.time_s == pytest.approx(0.35)
         # the command arrived at 0.1 s: 0.25 s later the belt is at 1 - e^-1 (tau 0.25 s)
