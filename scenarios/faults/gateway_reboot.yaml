@@ -19,4 +19,5 @@ expect:
     why: >-
       after the 2 s offline: reconnect backoff up to 2 s (gateway.reconnect_max_s), then
       25 healthy polls (1 s)
-  - kind: real_time
+# No real_time expectation: the controller's poll period is what this fault disturbs
+# (the rig's own real-time verdict still applies).

@@ -17,4 +17,5 @@ expect:
   - kind: recovery
     within_s: 3.0
     why: a reconnect (the client drops a timed-out connection) and 25 healthy polls
-  - kind: real_time
+# No real_time expectation: the controller's poll period is what this fault disturbs
+# (the rig's own real-time verdict still applies).
