@@ -13,8 +13,11 @@ front-edge position at the instant the set-point goes out minus E_D.
 - predictive: the core plans the crossing between polls; the send instant is the plan
   plus a wake-up latency drawn from latencies MEASURED on this machine with the
   runtime's own clock (MonotonicClock.sleep_until), so OS jitter is in the figures.
-- next-poll baseline: fire at the first poll whose reading is at or past E_D.
+- next-poll baseline: fire at the first poll whose reading is at or past E_D; its
+  error reaches v * (t_s + latency) since the reading it acts on is that old.
 
+The sensor chain's latency (plant.yaml ``sensors.lah1.latency_s``, 13 ms) is modelled
+as a pure delay of the edge readings, which the controller compensates.
 Seeded noise: analog sigma 0.02 mA (0.15 of a beam step), live-object edge jitter
 sigma 1 mm, random object phase against the beams and the poll grid.  Bounded: a fixed
 number of objects (default 300 per speed and mode) and a 100 s wall-clock cap.
@@ -105,11 +108,13 @@ def run_object(
     phase_s = rng.uniform(0.0, PERIOD_S)
     length = 0.2
     predictive = config.singulation.trigger_mode is TriggerMode.PREDICTIVE
+    latency_s = config.sensors.lah1.latency_s
     for k in range(200):
         now = phase_s + k * PERIOD_S
         belt = speed_m_s * now
         jitter = rng.gauss(0.0, JITTER_SIGMA_M)
-        front = front0 + belt + jitter
+        # the reading is as old as the sensor chain's latency (plant.yaml latency_s)
+        front = front0 + speed_m_s * (now - latency_s) + jitter
         cmd = core.step(
             PollInputs(
                 now_s=now,

@@ -137,6 +137,9 @@ class LineArrayConfig(_Frozen):
     ``first_beam_m`` is beam 1's position: along the belt for an LAH (beam 1 upstream),
     above the belt for the LAV (beam 1 at the belt).  ``signal_lo``/``signal_hi`` are
     the signal at b = 0 and b = N; ``nothing_blocked_signal`` defaults to ``signal_lo``.
+    ``latency_s`` is how old a reading is when the controller gets it (the array's scan,
+    the module's input filter and conversion): positions are compared with the belt
+    position of that instant.
     """
 
     beams: int = Field(ge=2, le=4096)
@@ -147,6 +150,7 @@ class LineArrayConfig(_Frozen):
     nothing_blocked_signal: float | None = None
     height_m: float = Field(default=0.0, ge=0.0)
     x_m: float = 0.0
+    latency_s: float = Field(default=0.0, ge=0.0, le=0.5)
 
     def scale(self) -> BeamScale:
         """The :class:`~controller.scaling.BeamScale` of this array."""
@@ -190,6 +194,7 @@ class SlipConfig(_Frozen):
     smoothing_samples: int = Field(default=1, ge=1)
     jump_m: PositiveS = 0.03
     alarm_hold_s: PositiveS = 1.0
+    lah2_settle_s: float = Field(default=0.2, ge=0.0)
 
 
 class TriggerMode(enum.StrEnum):
@@ -197,6 +202,13 @@ class TriggerMode(enum.StrEnum):
 
     PREDICTIVE = "predictive"
     NEXT_POLL = "next-poll"
+
+
+class SpeedLaw(enum.StrEnum):
+    """How C1's speed is chosen towards E_D."""
+
+    PAPER_14 = "14"
+    LAG_AWARE = "14-lag"
 
 
 class SingulationConfig(_Frozen):
@@ -215,11 +227,13 @@ class SingulationConfig(_Frozen):
     c1_speed_m_s: float = Field(default=0.30, ge=0.0)
     c2_speed_m_s: float = Field(default=0.46, ge=0.0)
     use_law_14: bool = True
+    law: SpeedLaw = SpeedLaw.LAG_AWARE
     trigger_mode: TriggerMode = TriggerMode.PREDICTIVE
     trigger_latency_s: float = Field(default=0.0, ge=0.0)
     front_window: int = Field(default=8, ge=1)
     finger_pitch_counts: int = Field(default=1571, ge=1)
     min_trigger_interval_s: float = Field(default=0.2, ge=0.0)
+    match_tolerance_m: PositiveS = 0.08
 
     @model_validator(mode="after")
     def _speeds_ordered(self) -> Self:
@@ -249,8 +263,8 @@ class CanConfig(_Frozen):
     tpdo_timeout_s: PositiveS = 0.25
     sdo_timeout_s: PositiveS = 0.3
     enable_timeout_s: PositiveS = 2.0
-    safe_stop_decel_m_s2: PositiveS = 1.0
-    profile_accel_m_s2: PositiveS = 2.0
+    safe_stop_decel_m_s2: PositiveS = 4.0
+    profile_accel_m_s2: PositiveS = 4.0
 
     @model_validator(mode="after")
     def _distinct_ids(self) -> Self:

@@ -23,24 +23,26 @@ Per poll:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from controller.config import ControllerConfig, SlipEstimator, TriggerMode
+from controller.config import ControllerConfig, SlipEstimator, SpeedLaw, TriggerMode
 from controller.errors import ScalingError
 from controller.profile import LavColumn, lav_column, object_length_m, reconstruct_profile
 from controller.safety import Mode, SafeCause, SafetySupervisor
 from controller.singulation import (
-    FrontEdgeEstimator,
     TriggerPlan,
     baseline_trigger_due,
     desired_speed_m_s,
+    lag_aware_speed_m_s,
     plan_trigger,
     predict_crossing_at_s,
     spacing_envelope,
 )
 from controller.station import StationReading, decode_image, output_word
+from controller.tracking import ObjectQueue
 from controller.velocity import DriftSlipDetector, PaperSlipDetector, SlipEstimate
 
 
@@ -108,7 +110,9 @@ class Commands:
     events: tuple[dict[str, Any], ...]
 
 
-def _make_detector(config: ControllerConfig) -> PaperSlipDetector | DriftSlipDetector:
+def _make_detector(
+    config: ControllerConfig, *, settle_s: float = 0.0
+) -> PaperSlipDetector | DriftSlipDetector:
     slip = config.slip
     if slip.estimator is SlipEstimator.PAPER:
         return PaperSlipDetector(
@@ -119,6 +123,7 @@ def _make_detector(config: ControllerConfig) -> PaperSlipDetector | DriftSlipDet
         reference_samples=slip.reference_samples,
         smoothing_samples=slip.smoothing_samples,
         jump_m=slip.jump_m,
+        settle_samples=math.ceil(settle_s / config.gateway.poll_period_s - 1e-9),
     )
 
 
@@ -135,6 +140,7 @@ class _SlipChannel:
         leading_m: float | None,
         trailing_m: float | None,
         drive: DriveActuals,
+        belt_position_m: float,
     ) -> SlipEstimate:
         if isinstance(self.detector, PaperSlipDetector):
             return self.detector.update(
@@ -147,7 +153,7 @@ class _SlipChannel:
             now_s=now_s,
             leading_m=leading_m,
             trailing_m=trailing_m,
-            belt_position_m=drive.position_m,
+            belt_position_m=belt_position_m,
             belt_speed_m_s=drive.velocity_m_s,
         )
 
@@ -165,9 +171,7 @@ class ControllerCore:
     config: ControllerConfig
     safety: SafetySupervisor = field(init=False)
     _slip: dict[str, _SlipChannel] = field(init=False, repr=False)
-    _front: FrontEdgeEstimator = field(init=False, repr=False)
-    _armed: bool = field(default=True, repr=False)
-    _last_lead_offset_m: float | None = field(default=None, repr=False)
+    _queue: ObjectQueue = field(init=False, repr=False)
     _cycle_start_s: float | None = field(default=None, repr=False)
     _last_trigger_s: float | None = field(default=None, repr=False)
     _prev_c1: tuple[float, float] | None = field(default=None, repr=False)
@@ -176,7 +180,6 @@ class ControllerCore:
     _lav_occupied: bool = field(default=False, repr=False)
     triggers: int = 0
     _fault_reset_countdown: int = field(default=0, repr=False)
-    _approached: bool = field(default=False, repr=False)
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -189,13 +192,28 @@ class ControllerCore:
         )
         self._slip = {
             "lah1": _SlipChannel(name="lah1", detector=_make_detector(cfg)),
-            "lah2": _SlipChannel(name="lah2", detector=_make_detector(cfg)),
+            "lah2": _SlipChannel(
+                name="lah2", detector=_make_detector(cfg, settle_s=cfg.slip.lah2_settle_s)
+            ),
         }
-        self._front = FrontEdgeEstimator(
+        self._queue = ObjectQueue(
             pitch_m=cfg.sensors.lah1.pitch_m,
             window=cfg.singulation.front_window,
             jump_m=cfg.slip.jump_m,
+            match_m=cfg.singulation.match_tolerance_m,
+            target_m=cfg.singulation.e_d_m,
         )
+
+    def _last_rides_c1(self) -> bool:
+        """The upstream-most known object (whose rear LAH1's trailing edge shows) is
+        untriggered."""
+        objects = self._queue.objects
+        return bool(objects) and not objects[-1].triggered
+
+    def _lbb_rides_c1(self) -> bool:
+        """The object LAH1's leading edge shows is untriggered (it rides C1, unpushed)."""
+        obj = self._queue.lbb_object
+        return obj is not None and not obj.triggered
 
     # -- one poll -------------------------------------------------------------------
 
@@ -309,9 +327,7 @@ class ControllerCore:
         for channel in self._slip.values():
             channel.reset()
             channel.alarm_until_s = None
-        self._front.reset()
-        self._armed = True
-        self._last_lead_offset_m = None
+        self._queue.clear()
         self._cycle_start_s = None
         self._lav_columns.clear()
         self._lav_speeds.clear()
@@ -326,20 +342,30 @@ class ControllerCore:
         events: list[dict[str, Any]],
     ) -> bool:
         alarm = False
-        for name, pair, drive in (
-            ("lah1", reading.lah1, inputs.c1),
-            ("lah2", reading.lah2, inputs.c2),
+        sensors = self.config.sensors
+        for name, pair, drive, latency_s in (
+            ("lah1", reading.lah1, inputs.c1, sensors.lah1.latency_s),
+            ("lah2", reading.lah2, inputs.c2, sensors.lah2.latency_s),
         ):
             channel = self._slip[name]
             if drive is None or pair is None:
                 channel.reset()
                 continue
-            if name == "lah1" and not self._armed:
-                # The singulated object is being pushed onto C2: it does not ride C1.
-                channel.reset()
-                continue
+            leading_m, trailing_m = pair.leading_m, pair.trailing_m
+            if name == "lah1":
+                # A singulated object (pushed, held at the drum) does not ride C1: its
+                # edges are not watched.  The leading edge is the downstream-most
+                # object's, the trailing edge the upstream-most's.
+                if not self._lbb_rides_c1():
+                    leading_m = None
+                if not self._last_rides_c1():
+                    trailing_m = None
             estimate = channel.update(
-                now_s=now, leading_m=pair.leading_m, trailing_m=pair.trailing_m, drive=drive
+                now_s=now,
+                leading_m=leading_m,
+                trailing_m=trailing_m,
+                drive=drive,
+                belt_position_m=self._belt_at_measurement_m(drive, latency_s),
             )
             if estimate.slipping:
                 if channel.alarm_until_s is None:
@@ -363,6 +389,10 @@ class ControllerCore:
                     alarm = True
         return alarm
 
+    def _belt_at_measurement_m(self, drive: DriveActuals, latency_s: float) -> float:
+        """Belt position when a sensor's reading was taken: ``belt - v * latency`` (m)."""
+        return drive.position_m - drive.velocity_m_s * latency_s
+
     def _singulation_step(
         self,
         *,
@@ -373,41 +403,44 @@ class ControllerCore:
         events: list[dict[str, Any]],
     ) -> tuple[float, TriggerPlan | None]:
         sing = self.config.singulation
-        lead = None if reading.lah1 is None else reading.lah1.leading_m
-        if lead is None:
-            self._front.reset()
-            self._last_lead_offset_m = None
-            self._armed = True
-        else:
-            offset = lead - c1.position_m
-            if (
-                self._last_lead_offset_m is not None
-                and offset - self._last_lead_offset_m < -self.config.slip.jump_m
-            ):
-                # The leading signal stepped upstream: the downstream object has left
-                # the array (singulated) and the next one is now the front.
-                self._front.reset()
-                self._armed = True
-                events.append({"event": "next_object", "at_s": now, "front_m": lead})
-            self._last_lead_offset_m = offset
-            if self._armed:
-                self._front.update(leading_m=lead, belt_position_m=c1.position_m)
-        if self._front.samples == 0:
-            self._approached = False
-        front = self._front.front_m(belt_position_m=c1.position_m) if self._armed else None
-        if front is None:
+        pair = reading.lah1
+        lead = None if pair is None else pair.leading_m
+        belt_lah = self._belt_at_measurement_m(c1, self.config.sensors.lah1.latency_s)
+        if pair is not None:
+            events.extend(
+                self._queue.update_lah(
+                    leading_m=lead, occupied=pair.occupied, belt_m=belt_lah, at_s=now
+                )
+            )
+        target = self._queue.target()
+        if target is None:
             return sing.c1_speed_m_s, None
+        # The offset is against the belt at measurement time: the front now is the
+        # present belt position plus the offset.
+        front = c1.position_m + target.offset_m
         if front < sing.e_d_m:
-            self._approached = True
-        elif not self._approached:
+            target.approached = True
+        elif not target.approached:
             # First seen already at or past E_D (e.g. after a recovery): it may have been
-            # singulated before; never fire twice, wait for the next object.
-            self._armed = False
-            events.append({"event": "object_past_e_d", "at_s": now, "front_m": front})
+            # singulated before; never fire twice, take the next object.
+            target.triggered = True
+            events.append(
+                {"event": "object_past_e_d", "at_s": now, "object": target.ident, "front_m": front}
+            )
             return sing.c1_speed_m_s, None
         if self._cycle_start_s is None:
             self._cycle_start_s = now
-        if sing.use_law_14:
+        if sing.use_law_14 and sing.law is SpeedLaw.LAG_AWARE:
+            speed = lag_aware_speed_m_s(
+                distance_to_go_m=sing.e_d_m - front,
+                elapsed_s=now - self._cycle_start_s,
+                cycle_s=sing.cycle_s,
+                belt_speed_m_s=c1.velocity_m_s,
+                tau_s=sing.tau_s,
+                v_min_m_s=sing.v_min_m_s,
+                v_max_m_s=sing.v_max_m_s,
+            )
+        elif sing.use_law_14:
             speed = desired_speed_m_s(
                 distance_to_go_m=sing.e_d_m - front,
                 elapsed_s=now - self._cycle_start_s,
@@ -424,9 +457,10 @@ class ControllerCore:
             return speed, None
         plan: TriggerPlan | None = None
         if sing.trigger_mode is TriggerMode.NEXT_POLL:
-            if baseline_trigger_due(measured_front_m=lead, target_m=sing.e_d_m):
+            measured = lead if target is self._queue.lbb_object else front
+            if baseline_trigger_due(measured_front_m=measured, target_m=sing.e_d_m):
                 plan = TriggerPlan(fire_at_s=now, predicted_crossing_at_s=now)
-        elif self._front.samples >= min(3, sing.front_window):
+        else:
             accel = 0.0
             if self._prev_c1 is not None and now > self._prev_c1[0]:
                 accel = (c1.velocity_m_s - self._prev_c1[1]) / (now - self._prev_c1[0])
@@ -444,12 +478,15 @@ class ControllerCore:
                 latency_s=sing.trigger_latency_s,
             )
         if plan is not None:
-            self._armed = False
+            target.triggered = True
             events.append(
                 {
                     "event": "trigger_planned",
                     "at_s": now,
                     "fire_at_s": plan.fire_at_s,
+                    "object": target.ident,
+                    "source": target.source,
+                    "lah_samples": self._queue.samples(target),
                     "front_m": front,
                     "e_d_m": sing.e_d_m,
                     "mode": sing.trigger_mode.value,
@@ -474,9 +511,16 @@ class ControllerCore:
         )
         if column is not None and not self._lav_occupied:
             self._lav_occupied = True
-            front = self._front.front_m(belt_position_m=c1.position_m) if self._armed else None
-            if front is not None:
-                spacing = front - lav.x_m
+            # The front crossed the LAV on average half a poll before the reading.
+            new_front = lav.x_m + 0.5 * self.config.gateway.poll_period_s * c1.velocity_m_s
+            belt_lav = self._belt_at_measurement_m(c1, lav.latency_s)
+            seen = self._queue.lav_onset(front_m=new_front, belt_m=belt_lav, at_s=now)
+            if seen is not None:
+                events.append(seen)
+            newest = self._queue.objects[-1] if self._queue.objects else None
+            ahead = None if newest is None else self._queue.ahead_of(newest)
+            if seen is not None and ahead is not None:
+                spacing = (ahead.offset_m + belt_lav) - new_front
                 sing = self.config.singulation
                 env = spacing_envelope(
                     cycle_s=sing.cycle_s,
@@ -499,7 +543,7 @@ class ControllerCore:
             self._lav_columns.append(column)
             estimate_speed = c1.velocity_m_s
             detector = self._slip["lah1"].detector
-            if isinstance(detector, DriftSlipDetector) and self._armed:
+            if isinstance(detector, DriftSlipDetector) and self._lbb_rides_c1():
                 speed = detector.last_speed_m_s
                 if speed is not None:
                     estimate_speed = speed

@@ -5,7 +5,8 @@ always an argument).
 
 - (13) ``v_max * t_s <= 0.5 r_s``: the longest poll period that resolves a feature.
 - (14) ``v_d(t) = d_x (E_D - E_T) / (t_c - t)``, 0 <= t < t_c: the C1 speed that brings
-  the object's front to E_D at the end of the cycle; clamped to [v_min, v_max].
+  the object's front to E_D at the end of the cycle; clamped to [v_min, v_max].  Ours,
+  :func:`lag_aware_speed_m_s`: the same target through C1's first-order lag (9).
 - (15) the conservative spacing envelope d_min <= d_s <= d_max with (15a)-(15c).
 - The trigger: predict the instant the front edge reaches E_D from the belt position
   and speed (drive actual values) and the front's offset on the belt (LAH), and
@@ -125,6 +126,43 @@ def desired_speed_m_s(
     return min(v_max_m_s, max(v_min_m_s, distance_to_go_m / time_left_s))
 
 
+def lag_aware_speed_m_s(
+    *,
+    distance_to_go_m: float,
+    elapsed_s: float,
+    cycle_s: float,
+    belt_speed_m_s: float,
+    tau_s: float,
+    v_min_m_s: float,
+    v_max_m_s: float,
+) -> float:
+    """(14) for a first-order conveyor (9): the constant command u that covers the distance
+    in the time left, given the belt's present speed v and its lag tau.
+
+    Holding u for the remaining time T, a first-order belt travels
+    ``u T + (v - u) tau (1 - exp(-T / tau))``; solving for u gives
+    ``u = (D - v k) / (T - k)`` with ``k = tau (1 - exp(-T / tau))``.  With tau -> 0 this
+    is (14).  Re-evaluated every poll, clamped to [v_min, v_max] (m/s).
+
+    Raises:
+        ControllerError: ``cycle_s`` <= 0, ``tau_s`` < 0 or ``v_max < v_min``.
+    """
+    if cycle_s <= 0.0 or tau_s < 0.0:
+        raise ControllerError("cycle time must be > 0 s and tau >= 0 s")
+    if v_max_m_s < v_min_m_s:
+        raise ControllerError("v_max must be >= v_min")
+    if distance_to_go_m <= 0.0:
+        return v_min_m_s
+    time_left_s = cycle_s - elapsed_s
+    if time_left_s <= 0.0:
+        return v_max_m_s
+    k = 0.0 if tau_s == 0.0 else tau_s * (1.0 - math.exp(-time_left_s / tau_s))
+    if time_left_s - k <= 1e-9:
+        return v_max_m_s
+    command = (distance_to_go_m - belt_speed_m_s * k) / (time_left_s - k)
+    return min(v_max_m_s, max(v_min_m_s, command))
+
+
 @dataclass(kw_only=True)
 class FrontEdgeEstimator:
     """The front edge of one object as ``belt position + offset``.
@@ -146,6 +184,7 @@ class FrontEdgeEstimator:
     window: int = 8
     jump_m: float = 0.03
     _offsets: deque[float] = field(init=False, repr=False)
+    _last_belt_m: float | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.window < 1:
@@ -155,6 +194,7 @@ class FrontEdgeEstimator:
     def reset(self) -> None:
         """Forget the samples (object gone)."""
         self._offsets.clear()
+        self._last_belt_m = None
 
     @property
     def samples(self) -> int:
@@ -162,13 +202,27 @@ class FrontEdgeEstimator:
         return len(self._offsets)
 
     def update(self, *, leading_m: float | None, belt_position_m: float) -> None:
-        """Add one poll's leading-edge reading (m) at the belt position (m)."""
+        """Add one poll's leading-edge reading (m) at the belt position (m).
+
+        A step of the offset larger than the belt's own step plus ``jump_m`` restarts
+        the average (another object); an object held still moves its offset by the
+        belt's step and is followed, with the window's lag.
+        """
         if leading_m is None:
             return
         offset = leading_m + 0.5 * self.pitch_m - belt_position_m
-        if self._offsets and abs(offset - self._offsets[-1]) > self.jump_m:
-            self._offsets.clear()
+        if self._offsets and self._last_belt_m is not None:
+            allowed = abs(belt_position_m - self._last_belt_m) + self.jump_m
+            if abs(offset - self._offsets[-1]) > allowed:
+                self._offsets.clear()
+        self._last_belt_m = belt_position_m
         self._offsets.append(offset)
+
+    def seed(self, *, front_m: float, belt_position_m: float) -> None:
+        """Start from a front known by other means (the LAV onset), one sample."""
+        self._offsets.clear()
+        self._offsets.append(front_m - belt_position_m)
+        self._last_belt_m = belt_position_m
 
     def front_m(self, *, belt_position_m: float) -> float | None:
         """Estimated front position (m) at a belt position, ``None`` without samples."""

@@ -136,22 +136,48 @@ class _EdgeDrift:
     """Offset ``edge - belt`` of one edge signal against its reference (metres)."""
 
     reference_samples: int
+    settle_samples: int = 0
+    suspect_step_m: float = 0.015
+    _skipped: int = 0
     _offsets: list[float] = field(default_factory=list)
     _reference_m: float | None = None
     _last_offset_m: float | None = None
+    _pending_m: float | None = None
 
     def reset(self) -> None:
         self._offsets.clear()
         self._reference_m = None
         self._last_offset_m = None
+        self._pending_m = None
+        self._skipped = 0
 
-    def update(self, *, offset_m: float | None, jump_m: float) -> float | None:
+    def update(self, *, offset_m: float | None, allowed_step_m: float) -> float | None:
         if offset_m is None:
             self.reset()
             return None
-        if self._last_offset_m is not None and abs(offset_m - self._last_offset_m) > jump_m:
+        last = self._last_offset_m
+        if last is not None and abs(offset_m - last) > allowed_step_m:
             self.reset()
+            last = None
+        if last is not None and abs(offset_m - last) > self.suspect_step_m:
+            # A large step may be the analog input filter passing through intermediate
+            # values on the way to another object's edge: hold it back one poll.  It is
+            # believed when the next sample continues it in a straight line (an object
+            # held still while the belt runs on); otherwise the edge is re-referenced.
+            pending, self._pending_m = self._pending_m, offset_m
+            if pending is None:
+                return None
+            if abs(offset_m - (2.0 * pending - last)) > self.suspect_step_m:
+                self.reset()
+                self._last_offset_m = offset_m
+                return None
+            self._pending_m = None
+        else:
+            self._pending_m = None
         self._last_offset_m = offset_m
+        if self._skipped < self.settle_samples:
+            self._skipped += 1  # the object may still be settling on this belt
+            return None
         if self._reference_m is None:
             self._offsets.append(offset_m)
             if len(self._offsets) >= self.reference_samples:
@@ -167,12 +193,18 @@ class DriftSlipDetector:
     Attributes:
         threshold_m: alarm when the fused drift magnitude exceeds this (m).
         reference_samples: polls averaged to fix each edge's reference offset.
-        jump_m: an offset step larger than this between two polls means the edge signal
-            now belongs to another object (or re-appeared): re-reference that edge (m).
+        jump_m: an offset step larger than the belt's own step plus this, between two
+            polls, means the edge signal now belongs to another object: re-reference that
+            edge (m).  The belt's step is allowed because an object held still (stuck,
+            pressed against a barrier) changes its offset by exactly that much, and
+            that is the largest slip there is, not another object.
         smoothing_samples: median over this many fused drifts (1 = none); a median of 3
             rejects the single-poll outliers (analog noise rounding to the neighbour
             beam) that would otherwise set the threshold.
         slope_samples: window of the least-squares slope for the speed estimate.
+        settle_samples: polls ignored after an edge is (re)acquired before its reference
+            is taken (an object handed over from another belt or the drum is still
+            settling on this one).
     """
 
     threshold_m: float
@@ -180,10 +212,12 @@ class DriftSlipDetector:
     jump_m: float = 0.03
     smoothing_samples: int = 1
     slope_samples: int = 5
+    settle_samples: int = 0
     _lead: _EdgeDrift = field(init=False, repr=False)
     _trail: _EdgeDrift = field(init=False, repr=False)
     _fused: deque[float] = field(init=False, repr=False)
     _track: deque[tuple[float, float]] = field(init=False, repr=False)
+    _last_belt_m: float | None = field(default=None, init=False, repr=False)
     last_speed_m_s: float | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
@@ -191,8 +225,12 @@ class DriftSlipDetector:
             raise ControllerError(f"drift threshold must be > 0 m, got {self.threshold_m}")
         if self.reference_samples < 1 or self.smoothing_samples < 1 or self.slope_samples < 2:
             raise ControllerError("sample counts must be >= 1 (slope window >= 2)")
-        self._lead = _EdgeDrift(reference_samples=self.reference_samples)
-        self._trail = _EdgeDrift(reference_samples=self.reference_samples)
+        self._lead = _EdgeDrift(
+            reference_samples=self.reference_samples, settle_samples=self.settle_samples
+        )
+        self._trail = _EdgeDrift(
+            reference_samples=self.reference_samples, settle_samples=self.settle_samples
+        )
         self._fused = deque(maxlen=self.smoothing_samples)
         self._track = deque(maxlen=self.slope_samples)
 
@@ -217,25 +255,33 @@ class DriftSlipDetector:
         belt_speed_m_s: float,
     ) -> SlipEstimate:
         """Feed one poll (edges in m on the LAH, belt position in m, belt speed in m/s)."""
+        belt_step = 0.0 if self._last_belt_m is None else abs(belt_position_m - self._last_belt_m)
+        self._last_belt_m = belt_position_m
+        allowed = belt_step + self.jump_m
         drifts = [
             d
             for d in (
                 self._lead.update(
                     offset_m=None if leading_m is None else leading_m - belt_position_m,
-                    jump_m=self.jump_m,
+                    allowed_step_m=allowed,
                 ),
                 self._trail.update(
                     offset_m=None if trailing_m is None else trailing_m - belt_position_m,
-                    jump_m=self.jump_m,
+                    allowed_step_m=allowed,
                 ),
             )
             if d is not None
         ]
         if not drifts:
-            self._fused.clear()
-            self._track.clear()
-            self.last_speed_m_s = None
-            return SlipEstimate(at_s=now_s, object_speed_m_s=None, statistic=None, slipping=False)
+            if leading_m is None and trailing_m is None:
+                # Nothing to follow: forget the history.  (A sample merely held back or
+                # still referencing keeps it.)
+                self._fused.clear()
+                self._track.clear()
+                self.last_speed_m_s = None
+            return SlipEstimate(
+                at_s=now_s, object_speed_m_s=self.last_speed_m_s, statistic=None, slipping=False
+            )
         self._fused.append(sum(drifts) / len(drifts))
         drift_m = statistics.median(self._fused)
         self._track.append((now_s, drift_m))

@@ -38,9 +38,13 @@ station:                   # ARCHITECTURE.md default station
   over_V: 10.1
 
 sensors:
-  lah1: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.05}
-  lah2: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.01}
-  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1}
+  # latency_s: mean age of a reading when polled = BL20 input filter tau 1/(2 pi 20 Hz)
+  # = 8.0 ms + half the conversion period (4.5 ms) + half the array's scan period (LAH
+  # 5 ms, LAV 7 ms). In the rig a fit of the read LAH1 edge against the truth gives zero
+  # mean error at 12.5 ms. Measure it on the line (docs/controller.md).
+  lah1: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.05, latency_s: 0.013}
+  lah2: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.01, latency_s: 0.013}
+  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1, latency_s: 0.014}
   beta: 1
 
 slip:
@@ -51,6 +55,7 @@ slip:
   smoothing_samples: 1
   jump_m: 0.03
   alarm_hold_s: 1.0
+  lah2_settle_s: 0.2             # objects handed over by the drum settle on C2 before LAH2 watches them
 
 singulation:
   cycle_s: 1.0
@@ -62,11 +67,13 @@ singulation:
   c1_speed_m_s: 0.30
   c2_speed_m_s: 0.46
   use_law_14: true
+  law: 14-lag                    # "14": the paper's law; "14-lag": (14) through C1's lag tau
   trigger_mode: predictive
   trigger_latency_s: 0.0
   front_window: 8
   finger_pitch_counts: 1571        # drum position units per finger: mrad, 4-finger drum (2 pi / 4)
   min_trigger_interval_s: 0.2
+  match_tolerance_m: 0.08        # an LAH/LAV sighting within this of a queued object's front is it
 
 can:
   interface: socketcan
@@ -83,8 +90,8 @@ can:
   tpdo_timeout_s: 0.25           # TPDO1 older than this: the drive's actual values are stale
   sdo_timeout_s: 0.3
   enable_timeout_s: 2.0
-  safe_stop_decel_m_s2: 1.0      # 0x6084 profile deceleration: the safe-state ramp
-  profile_accel_m_s2: 2.0        # 0x6083 profile acceleration (below mu g = 4.9 m/s^2: no slip)
+  safe_stop_decel_m_s2: 4.0      # 0x6084 profile deceleration (also the safe-state ramp); < mu g
+  profile_accel_m_s2: 4.0        # 0x6083 profile acceleration; below mu g = 4.9 m/s^2: no slip
 
 safety:
   sensor_fault_polls: 3

@@ -35,10 +35,14 @@ def run_belt(
 ) -> list[tuple[float, Commands]]:
     """An object of `length` riding C1 at `speed` (minus `slip(t)` metres) under LAH1."""
     out = []
+    # The sensor reading is as old as the configured latency (plant.yaml: 13 ms): the
+    # edges shown are those of that instant, which the controller must compensate.
+    latency = core.config.sensors.lah1.latency_s
     for k in range(polls):
         now = start_s + k * T
         belt = speed * now
-        front = front0 + belt - (slip(now) if slip else 0.0)
+        seen_at = now - latency
+        front = front0 + speed * seen_at - (slip(seen_at) if slip else 0.0)
         lead = lah_beam_of(front)
         trail = lah_beam_of(front - length)
         cmd = core.step(
@@ -78,8 +82,11 @@ def test_next_poll_baseline_fires_at_the_first_poll_past_e_d() -> None:
     fired = [now for now, c in results if c.trigger is not None]
     assert len(fired) == 1
     # the first poll whose quantized leading edge is at or beyond 0.5 m
+    latency = core.config.sensors.lah1.latency_s
     expected = next(
-        k * T for k in range(40) if ((lah_beam_of(front0 + speed * k * T) or 0) - 1) * 0.005 >= 0.5
+        k * T
+        for k in range(40)
+        if ((lah_beam_of(front0 + speed * (k * T - latency)) or 0) - 1) * 0.005 >= 0.5
     )
     assert fired[0] == pytest.approx(expected)
 

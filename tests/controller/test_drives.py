@@ -80,7 +80,7 @@ def test_start_configures_and_enables_every_drive(bench: Bench) -> None:
         if role is DriveRole.SINGULATOR:
             assert od.sdo[0x6084].raw == 0  # the drum's own profile is left alone
         else:
-            assert od.sdo[0x6084].raw == 1000  # safe stop 1 m/s^2 in mm/s^2
+            assert od.sdo[0x6084].raw == 4000  # 4 m/s^2 in mm/s^2 (plant.yaml)
         # the PDO mapping was written (and re-enabled): TPDO1 starts with the statusword
         assert od.sdo[0x1A00][1].raw == 0x6041_0010
         assert od.sdo[0x1800][1].raw & 0x8000_0000 == 0
