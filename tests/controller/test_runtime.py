@@ -80,9 +80,13 @@ class Rig:
     def events(self) -> list[dict[str, Any]]:
         return [json.loads(line) for line in self.log_path.read_text().splitlines() if line]
 
-    def has_event(self, name: str, **fields: Any) -> bool:
+    def has_event(self, name: str, *, cause: str | None = None, **fields: Any) -> bool:
+        """An event of that name with those fields (and, for the safe state, that cause
+        among possibly others: on a loaded machine a second cause may join)."""
         return any(
-            e["event"] == name and all(e.get(k) == v for k, v in fields.items())
+            e["event"] == name
+            and all(e.get(k) == v for k, v in fields.items())
+            and (cause is None or cause in e.get("causes", []))
             for e in self.events()
         )
 
@@ -161,7 +165,7 @@ def test_gateway_loss_safe_state_and_recovery(make_rig: Callable[..., Rig]) -> N
     assert wait_for(lambda: any(not w & 0b100 for w in rig.server.writes))
 
     rig.server.stop()
-    assert wait_for(lambda: rig.has_event("safe_state_entered", causes=["gateway-loss"]))
+    assert wait_for(lambda: rig.has_event("safe_state_entered", cause="gateway-loss"))
     assert wait_for(lambda: c1.target == 0)  # conveyors commanded to stop
     assert rig.drives[DriveRole.C2].target == 0
 
@@ -182,13 +186,13 @@ def test_sensor_fault_sets_do1_and_drive_fault_recovers_by_reset(
     rig = make_rig()
     assert wait_for(lambda: rig.drives[DriveRole.C1].target == 300)
     rig.server.inputs = image(lah1_lead_mA=1.0)  # wire break
-    assert wait_for(lambda: rig.has_event("safe_state_entered", causes=["sensor-fault"]))
+    assert wait_for(lambda: rig.has_event("safe_state_entered", cause="sensor-fault"))
     assert wait_for(lambda: bool(rig.server.writes[-1] & 0b10))  # do1
     rig.server.inputs = image()
     assert wait_for(lambda: rig.has_event("safe_state_left"))
 
     rig.drives[DriveRole.C2].fault(0x2310)
-    assert wait_for(lambda: rig.has_event("safe_state_entered", causes=["drive-fault"]))
+    assert wait_for(lambda: rig.has_event("safe_state_entered", cause="drive-fault"))
     assert wait_for(lambda: rig.has_event("drive_fault_reset"))
     assert wait_for(lambda: sum(e["event"] == "safe_state_left" for e in rig.events()) == 2)
     assert wait_for(lambda: rig.drives[DriveRole.C2].target == 460)

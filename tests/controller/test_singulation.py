@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from controller.errors import ControllerError
@@ -13,6 +14,7 @@ from controller.singulation import (
     FrontEdgeEstimator,
     baseline_trigger_due,
     desired_speed_m_s,
+    lag_aware_speed_m_s,
     max_sample_period_s,
     plan_trigger,
     predict_crossing_at_s,
@@ -128,3 +130,77 @@ def test_front_estimator_beats_one_pitch(speed: float, phase: float, seed: int) 
     front = est.front_m(belt_position_m=1.0)
     assert front is not None
     assert abs(front - (offset + 1.0)) <= 0.5 * pitch + 1e-9
+
+
+def simulate_first_order(
+    *,
+    command: Callable[[float, float, float], float],
+    v0: float,
+    distance: float,
+    cycle: float,
+    tau: float,
+    dt: float = 0.001,
+) -> float:
+    """Position reached at t_c by a first-order belt (9) following a speed law."""
+    v, x, t = v0, 0.0, 0.0
+    u = command(distance - x, t, v)
+    while t < cycle - 1e-12:
+        if round(t / 0.04, 6) % 1 == 0:  # the law is re-evaluated every 40 ms poll
+            u = command(distance - x, t, v)
+        v += (u - v) / tau * dt
+        x += v * dt
+        t += dt
+    return x
+
+
+@given(st.floats(0.2, 1.2), st.floats(0.05, 1.5))
+def test_lag_aware_law_lands_on_e_d_where_14_overshoots_or_undershoots(
+    distance: float, v0: float
+) -> None:
+    tau, cycle = 0.25, 1.0
+    # feasible only if coasting (command 0) does not already carry the belt past E_D:
+    # a first-order belt coasts v0 tau (1 - exp(-t_c / tau)) < v0 tau
+    assume(distance > 1.05 * v0 * tau)
+
+    def lag(d: float, t: float, v: float) -> float:
+        return lag_aware_speed_m_s(
+            distance_to_go_m=d,
+            elapsed_s=t,
+            cycle_s=cycle,
+            belt_speed_m_s=v,
+            tau_s=tau,
+            v_min_m_s=0.0,
+            v_max_m_s=5.0,
+        )
+
+    def paper(d: float, t: float, v: float) -> float:
+        del v
+        return desired_speed_m_s(
+            distance_to_go_m=d, elapsed_s=t, cycle_s=cycle, v_min_m_s=0.0, v_max_m_s=5.0
+        )
+
+    lag_error = abs(
+        simulate_first_order(command=lag, v0=v0, distance=distance, cycle=cycle, tau=tau) - distance
+    )
+    paper_error = abs(
+        simulate_first_order(command=paper, v0=v0, distance=distance, cycle=cycle, tau=tau)
+        - distance
+    )
+    # within 1 cm of E_D at t_c (40 ms re-evaluation, clamps never reached here), and
+    # never worse than the paper's law, which ignores the lag
+    assert lag_error < 0.01
+    assert lag_error <= paper_error + 1e-3
+
+
+def test_lag_aware_law_is_14_without_lag() -> None:
+    kw = {"cycle_s": 1.0, "v_min_m_s": 0.05, "v_max_m_s": 2.0}
+    assert lag_aware_speed_m_s(
+        distance_to_go_m=0.3, elapsed_s=0.5, belt_speed_m_s=1.0, tau_s=0.0, **kw
+    ) == pytest.approx(0.6)
+    # belt already fast: the command drops (here to the floor) to let the lag carry it
+    assert (
+        lag_aware_speed_m_s(
+            distance_to_go_m=0.3, elapsed_s=0.5, belt_speed_m_s=1.5, tau_s=0.25, **kw
+        )
+        == 0.05
+    )

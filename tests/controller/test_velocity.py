@@ -195,3 +195,46 @@ def test_paper_detector_sees_a_relative_speed_above_v_m(speed: float, rel: float
         for k in range(5)
     ]
     assert all(o.slipping for o in outs[2:])
+
+
+def test_drift_detector_ignores_a_filter_transient_and_sees_a_stuck_object() -> None:
+    det = DriftSlipDetector(threshold_m=0.006, reference_samples=3)
+    belt_speed = 0.5
+    alarms = []
+    for k in range(30):
+        now = k * T
+        belt = belt_speed * now
+        if k == 10:
+            trailing = 0.2 + belt - 0.04  # one reading half-way to another edge
+        elif k < 20:
+            trailing = 0.2 + belt
+        else:
+            trailing = 0.2 + belt_speed * 19 * T  # the object stops (stuck) from k = 20
+        out = det.update(
+            now_s=now,
+            leading_m=None,
+            trailing_m=trailing,
+            belt_position_m=belt,
+            belt_speed_m_s=belt_speed,
+        )
+        if out.slipping:
+            alarms.append(k)
+    assert alarms, "the stuck object was not seen"
+    assert min(alarms) >= 20  # not at the transient
+    # stuck at 0.5 m/s: 20 mm per poll, held back one poll then believed
+    assert min(alarms) <= 22
+
+
+def test_settle_samples_delay_the_reference() -> None:
+    det = DriftSlipDetector(threshold_m=0.006, reference_samples=2, settle_samples=5)
+    outs = [
+        det.update(
+            now_s=k * T,
+            leading_m=0.1 + 0.01 * k,
+            trailing_m=None,
+            belt_position_m=0.01 * k,
+            belt_speed_m_s=0.25,
+        )
+        for k in range(8)
+    ]
+    assert [o.statistic is None for o in outs] == [True] * 7 + [False]
