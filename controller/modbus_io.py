@@ -12,9 +12,11 @@ nothing here reads a clock).
 pymodbus seam (misbehaviour worked around here, and only here): after a response
 timeout the sync client keeps the TCP connection and a late answer then arrives as the
 reply to the *next* request, which pymodbus rejects with a transaction-id mismatch; and
-its own reconnect delay runs on a private clock.  So the client is created with
-``retries=0``, and on any failure this adapter closes the socket itself and owns the
-back-off.
+its own reconnect delay runs on a private clock; and a connection reset by the peer
+during a read escapes its ``recv`` as a bare ``ConnectionResetError`` (OSError) instead
+of a ModbusException.  So the client is created with ``retries=0``, every request here
+catches ModbusException and OSError, and on any failure this adapter closes the socket
+itself and owns the back-off.
 """
 
 from __future__ import annotations
@@ -86,7 +88,7 @@ class GatewayClient:
                 response = self._client.write_register(
                     WATCHDOG_PRESET_REGISTER, preset, device_id=self._gateway.unit_id
                 )
-            except ModbusException as exc:
+            except (ModbusException, OSError) as exc:
                 raise self._fail(now_s=now_s, what="watchdog preset write failed", exc=exc) from exc
             if response.isError():
                 raise self._fail(now_s=now_s, what=f"watchdog preset answered {response}", exc=None)
@@ -110,7 +112,7 @@ class GatewayClient:
                 response = self._client.read_holding_registers(
                     start, count=count, device_id=self._gateway.unit_id
                 )
-        except ModbusException as exc:
+        except (ModbusException, OSError) as exc:
             raise self._fail(now_s=now_s, what="read failed", exc=exc) from exc
         if response.isError():
             raise self._fail(now_s=now_s, what=f"read answered {response}", exc=None)
@@ -131,7 +133,7 @@ class GatewayClient:
             response = self._client.write_register(
                 self._station.output_register, word, device_id=self._gateway.unit_id
             )
-        except ModbusException as exc:
+        except (ModbusException, OSError) as exc:
             raise self._fail(now_s=now_s, what="write failed", exc=exc) from exc
         if response.isError():
             raise self._fail(now_s=now_s, what=f"write answered {response}", exc=None)

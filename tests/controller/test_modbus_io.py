@@ -3,6 +3,9 @@ back-off and reconnect."""
 
 from __future__ import annotations
 
+import socket
+import struct
+import threading
 import time
 from collections.abc import Iterator
 
@@ -149,3 +152,32 @@ def test_no_watchdog_write_by_default(server: GatewayServer) -> None:
         assert server.other_writes == []
     finally:
         client.close()
+
+
+def test_connection_reset_during_a_read_is_a_gateway_error() -> None:
+    # A peer that answers a request with a TCP reset (a rebooting gateway): pymodbus
+    # lets the ConnectionResetError out of its recv; the adapter must not.
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+
+    def serve_once() -> None:
+        conn, _ = listener.accept()
+        with conn:
+            conn.recv(256)
+            conn.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+
+    thread = threading.Thread(target=serve_once, name="rst-server")
+    thread.start()
+    cfg = plant_config()
+    gw = GatewayConfig.model_validate(
+        {**cfg.gateway.model_dump(), "host": "127.0.0.1", "port": port, "request_timeout_s": 1.0}
+    )
+    client = GatewayClient(gateway=gw, station=cfg.station)
+    try:
+        with pytest.raises(GatewayError):
+            client.read_inputs(now_s=0.0)
+        assert not client.connected
+    finally:
+        client.close()
+        thread.join(5.0)
+        listener.close()
