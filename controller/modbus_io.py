@@ -4,10 +4,11 @@ Reads the packed input image (FC 3, or FC 4 by config: both read the same space 
 from ``station.input_start_register`` and writes the output word to
 ``station.output_register`` (0x0800, FC 6).  With ``gateway.watchdog_preset_ms`` set,
 each new connection first writes the gateway's watchdog preset (0x1120).  Every request
-has the configured timeout; a failed request closes the connection, and reconnects are
-spaced by an exponential back-off (``gateway.reconnect_initial_s`` doubling up to
-``gateway.reconnect_max_s``) measured on the runtime's clock (``now_s`` is passed in;
-nothing here reads a clock).
+has the configured timeout; a failed request closes the connection.  A lost or refused
+connection spaces the reconnects by an exponential back-off
+(``gateway.reconnect_initial_s`` doubling up to ``gateway.reconnect_max_s``) measured on
+the runtime's clock (``now_s`` is passed in; nothing here reads a clock); a gateway that
+answers late or with an exception is reconnected at the next poll.
 
 pymodbus seam (misbehaviour worked around here, and only here): after a response
 timeout the sync client keeps the TCP connection and a late answer then arrives as the
@@ -22,12 +23,17 @@ itself and owns the back-off.
 from __future__ import annotations
 
 from pymodbus.client import ModbusTcpClient
-from pymodbus.exceptions import ModbusException
+from pymodbus.exceptions import ConnectionException, ModbusException
 
 from controller.config import GatewayConfig, ModbusFunction, StationConfig
 from controller.errors import GatewayError, GatewayUnavailableError
 
 WATCHDOG_PRESET_REGISTER = 0x1120
+
+
+def _unreachable(exc: BaseException) -> bool:
+    """A lost or refused connection (back off) rather than a late answer (retry at once)."""
+    return isinstance(exc, ConnectionException | OSError)
 
 
 class GatewayClient:
@@ -58,11 +64,19 @@ class GatewayClient:
         """A TCP connection is open."""
         return bool(self._client.connected)
 
-    def _fail(self, *, now_s: float, what: str, exc: Exception | None) -> GatewayError:
+    def _fail(
+        self, *, now_s: float, what: str, exc: Exception | None, backoff: bool = True
+    ) -> GatewayError:
+        """Close the connection; with ``backoff`` (the gateway is not reachable) space the
+        next connect by the back-off, without (it answered late or with an exception)
+        reconnect at the next request."""
         self.failures += 1
         self._client.close()  # type: ignore[no-untyped-call]
-        self._next_attempt_at_s = now_s + self._backoff_s
-        self._backoff_s = min(self._backoff_s * 2.0, self._gateway.reconnect_max_s)
+        if backoff:
+            self._next_attempt_at_s = now_s + self._backoff_s
+            self._backoff_s = min(self._backoff_s * 2.0, self._gateway.reconnect_max_s)
+        else:
+            self._next_attempt_at_s = now_s
         reason = f"{what}: {exc}" if exc is not None else what
         return GatewayError(
             f"gateway {self._gateway.host}:{self._gateway.port}: {reason}; "
@@ -113,9 +127,11 @@ class GatewayClient:
                     start, count=count, device_id=self._gateway.unit_id
                 )
         except (ModbusException, OSError) as exc:
-            raise self._fail(now_s=now_s, what="read failed", exc=exc) from exc
+            raise self._fail(
+                now_s=now_s, what="read failed", exc=exc, backoff=_unreachable(exc)
+            ) from exc
         if response.isError():
-            raise self._fail(now_s=now_s, what=f"read answered {response}", exc=None)
+            raise self._fail(now_s=now_s, what=f"read answered {response}", exc=None, backoff=False)
         registers = list(response.registers)
         if len(registers) < count:
             raise self._fail(now_s=now_s, what=f"short read {len(registers)}/{count}", exc=None)
@@ -134,9 +150,38 @@ class GatewayClient:
                 self._station.output_register, word, device_id=self._gateway.unit_id
             )
         except (ModbusException, OSError) as exc:
-            raise self._fail(now_s=now_s, what="write failed", exc=exc) from exc
+            raise self._fail(
+                now_s=now_s, what="write failed", exc=exc, backoff=_unreachable(exc)
+            ) from exc
         if response.isError():
-            raise self._fail(now_s=now_s, what=f"write answered {response}", exc=None)
+            raise self._fail(
+                now_s=now_s, what=f"write answered {response}", exc=None, backoff=False
+            )
+
+    def send_outputs_unconfirmed(self, *, now_s: float, word: int) -> None:
+        """Send the output word without waiting for the answer, then drop the connection.
+
+        For a gateway that is reachable but does not answer in time: the write still
+        takes effect there (the safe-state lamp goes on) without blocking the poll; the
+        connection is closed so that the late answer cannot be taken for another one.
+
+        Raises:
+            GatewayUnavailableError, GatewayError: not reachable (no traffic sent).
+        """
+        self._ensure_connected(now_s=now_s)
+        try:
+            self._client.write_register(
+                self._station.output_register,
+                word,
+                device_id=self._gateway.unit_id,
+                no_response_expected=True,
+            )
+        except (ModbusException, OSError) as exc:
+            raise self._fail(
+                now_s=now_s, what="unconfirmed write failed", exc=exc, backoff=_unreachable(exc)
+            ) from exc
+        finally:
+            self._client.close()  # type: ignore[no-untyped-call]
 
     def close(self) -> None:
         """Close the connection (idempotent)."""

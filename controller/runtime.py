@@ -136,6 +136,10 @@ class GatewayPort(Protocol):
         """Write the output word."""
         ...
 
+    def send_outputs_unconfirmed(self, *, now_s: float, word: int) -> None:
+        """Send the output word without waiting for the answer."""
+        ...
+
     def close(self) -> None:
         """Close the connection."""
         ...
@@ -232,10 +236,12 @@ class ControllerRuntime:
         self._start_drives(now_s)
         image: list[int] | None = None
         gateway_error: str | None = None
+        reachable = True
         try:
             image = self.gateway.read_inputs(now_s=now_s)
         except GatewayUnavailableError as exc:
             gateway_error = str(exc)
+            reachable = False
         except GatewayError as exc:
             gateway_error = str(exc)
             self.log.write({"event": "gateway_error", "at_s": now_s, "error": gateway_error})
@@ -264,11 +270,17 @@ class ControllerRuntime:
                 )
             except DriveError as exc:
                 self.log.write({"event": "drive_error", "at_s": now_s, "error": str(exc)})
-        if image is not None:
-            try:
+        try:
+            if image is not None:
                 self.gateway.write_outputs(now_s=now_s, word=commands.output_word)
-            except GatewayError as exc:
-                self.log.write({"event": "gateway_error", "at_s": now_s, "error": str(exc)})
+            elif reachable:
+                # The read failed on a gateway that may still listen (late answers):
+                # send the outputs (e.g. the safe-state lamp) without waiting for them.
+                self.gateway.send_outputs_unconfirmed(now_s=now_s, word=commands.output_word)
+        except GatewayUnavailableError:
+            pass
+        except GatewayError as exc:
+            self.log.write({"event": "gateway_error", "at_s": now_s, "error": str(exc)})
         if commands.trigger is not None and self._drives_ok:
             if not self.clock.sleep_until(commands.trigger.fire_at_s, self.stop):
                 return

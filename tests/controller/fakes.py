@@ -61,16 +61,16 @@ class GatewayServer:
         set_values: list[int] | list[bool] | None,
     ) -> None:
         self.requests += 1
+        if set_values is not None and address == 0x0800:
+            self.writes.append(int(set_values[0]))
+        elif set_values is not None:
+            self.other_writes.append((address, int(set_values[0])))
         if self.hang:
             await asyncio.sleep(3600)  # cancelled by shutdown
         if set_values is None:
             for i, value in enumerate(self.inputs):
                 if 0 <= i - start_address < len(current_registers):
                     current_registers[i - start_address] = value
-        elif address == 0x0800:
-            self.writes.append(int(set_values[0]))
-        else:
-            self.other_writes.append((address, int(set_values[0])))
         del function_code, count
 
     def start(self) -> None:

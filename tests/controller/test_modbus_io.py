@@ -7,7 +7,7 @@ import socket
 import struct
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 
@@ -181,3 +181,32 @@ def test_connection_reset_during_a_read_is_a_gateway_error() -> None:
         client.close()
         thread.join(5.0)
         listener.close()
+
+
+def test_a_late_gateway_is_retried_at_once_and_gets_unconfirmed_outputs(
+    server: GatewayServer,
+) -> None:
+    client = client_for(server, request_timeout_s=0.1, reconnect_initial_s=1.0)
+    try:
+        client.read_inputs(now_s=0.0)
+        server.hang = True  # answers never come (a late gateway)
+        with pytest.raises(GatewayError) as info:
+            client.read_inputs(now_s=1.0)
+        assert "next attempt in 0.00 s" in str(info.value)  # no back-off: it is reachable
+        started = time.monotonic()
+        client.send_outputs_unconfirmed(now_s=1.04, word=0b1000)
+        # fire and forget: far below the 0.1 s timeout (1 s is generous for a loaded box)
+        assert time.monotonic() - started < 1.0
+        assert wait_until(lambda: server.writes == [0b1000])
+        assert not client.connected  # dropped so that the late answer is never read
+    finally:
+        client.close()
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float = 3.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
