@@ -18,9 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.errors import ControllerError
 from controller.profile import LavColumn, ProfileSource, column_speeds_m_s, lav_column
 from controller.station import StationReading, decode_image
-from controller.sysid import PlatformIdentification, identify_platform
+from controller.sysid import PlatformIdentification, damping_ratio_from_decrement, find_peaks
 from controller.velocity import backward_difference_velocity_m_s
 from rig.evaluate import RunData
 
@@ -185,16 +186,38 @@ def platform_positions(data: RunData) -> tuple[list[float], list[float]]:
 def platform_identification(
     data: RunData, *, spring_N_m: float, min_amplitude_m: float = 0.02
 ) -> PlatformIdentification:
-    """(11)-(12) from LAH2, over the peaks above ``min_amplitude_m`` (smaller ones are a
-    few beam pitches and quantization dominates them)."""
+    """(11)-(12) from LAH2, the decrement taken over every extremum above
+    ``min_amplitude_m`` (smaller ones are a few beam pitches, quantization rules them).
+
+    The paper's (11b) divides the log ratio of two peaks p periods apart; here the peaks
+    and the troughs (|x| at each, so twice the samples) are fitted by least squares,
+    ``ln a_i = c - sigma t_i``, and delta = sigma t_d: the same decrement, with the 5 mm
+    quantization of each peak averaged out instead of taken from the two ends only.
+    Raises ControllerError with fewer than 3 usable extrema.
+    """
     times, x = platform_positions(data)
-    # start at the release: the first sample is the initial displacement's peak
-    ident = identify_platform(times_s=times, positions_m=x, spring_stiffness_N_m=spring_N_m)
-    usable = sum(1 for p in ident.peaks if p.value_m >= min_amplitude_m)
-    periods = max(1, usable - 1)
-    return identify_platform(
-        times_s=times,
-        positions_m=x,
-        spring_stiffness_N_m=spring_N_m,
-        periods=min(periods, len(ident.peaks) - 1),
+    upper = find_peaks(times_s=times, positions_m=x)
+    lower = find_peaks(times_s=times, positions_m=[-v for v in x])
+    extrema = sorted([*upper, *lower], key=lambda p: p.at_s)
+    used = [p for p in extrema if p.value_m >= min_amplitude_m]
+    if len(used) < 3:
+        raise ControllerError(
+            f"need at least 3 extrema above {min_amplitude_m} m, found {len(used)}"
+        )
+    t = np.asarray([p.at_s for p in used])
+    a = np.asarray([p.value_m for p in used])
+    sigma = -float(np.polyfit(t, np.log(a), 1)[0])
+    # extrema are half a damped period apart: t_d from their spacing, by least squares
+    t_d = 2.0 * float(np.polyfit(np.arange(len(t)), t, 1)[0])
+    delta = sigma * t_d
+    xi = damping_ratio_from_decrement(delta)
+    mass = 2.0 * spring_N_m * (t_d / (2.0 * np.pi)) ** 2 * (1.0 - xi**2)  # (12a)
+    damping = 4.0 * np.pi * mass * xi / (t_d * np.sqrt(1.0 - xi**2))  # (12b)
+    return PlatformIdentification(
+        delta=delta,
+        damping_ratio=xi,
+        damped_period_s=t_d,
+        mass_kg=float(mass),
+        damping_N_s_m=float(damping),
+        peaks=tuple(used),
     )

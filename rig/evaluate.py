@@ -162,6 +162,57 @@ def trigger_instants(data: RunData) -> list[float]:
     return out
 
 
+def target_velocities(data: RunData, node_id: int) -> list[tuple[float, int]]:
+    """(plant time, mm/s) commanded to a conveyor drive: RPDO1 after the controlword when
+    the controller maps the PDOs itself, else the EDS default RPDO2."""
+    if data.config.can.configure_pdos:
+        cob_id, offset = 0x200 + node_id, 2
+    else:
+        cob_id, offset = 0x300 + node_id, 0
+    out = []
+    for f in data.can:
+        if f["id"] == cob_id:
+            raw = bytes.fromhex(f["data"])
+            if len(raw) >= offset + 4:
+                out.append((data.t(f["clock_s"]), struct.unpack_from("<i", raw, offset)[0]))
+    return out
+
+
+def conveyor_stop_instants(data: RunData) -> tuple[list[float], list[float]]:
+    """Instants both conveyors became commanded to 0, and instants either was commanded
+    to move again after such a stop."""
+    cfg = data.config.can
+    events = sorted(
+        [(t, 1, v) for t, v in target_velocities(data, cfg.c1_node_id)]
+        + [(t, 2, v) for t, v in target_velocities(data, cfg.c2_node_id)]
+    )
+    current: dict[int, int | None] = {1: None, 2: None}
+    stopped = False
+    stops: list[float] = []
+    restarts: list[float] = []
+    for t, node, v in events:
+        current[node] = v
+        both_zero = current[1] == 0 and current[2] == 0
+        if both_zero and not stopped:
+            stops.append(t)
+            stopped = True
+        elif stopped and v != 0:
+            restarts.append(t)
+            stopped = False
+    return stops, restarts
+
+
+def _earliest(*values: float | None) -> float | None:
+    present = [v for v in values if v is not None]
+    return min(present) if present else None
+
+
+def _latest_of(*values: float | None) -> float | None:
+    """Recovery needs every sign of it: the latest of those present."""
+    present = [v for v in values if v is not None]
+    return max(present) if present else None
+
+
 def poll_instants(data: RunData) -> list[float]:
     start = data.config.station.input_start_register
     return [
@@ -244,8 +295,16 @@ def compute(data: RunData, scenario: Scenario) -> dict[str, Any]:
         if e.get("event") == "fault" and e.get("action") == "off"
     ]
     first_fault = min(fault_on) if fault_on else None
+    stops, restarts = conveyor_stop_instants(data)
+    # the safe state shows at the interfaces as the lamp, or, while the gateway cannot be
+    # written (a reboot), as both conveyors commanded to 0 on the bus
     safe_at = (
-        m.first_at_or_after(m.rising_edges(safe), first_fault) if first_fault is not None else None
+        _earliest(
+            m.first_at_or_after(m.rising_edges(safe), first_fault),
+            m.first_at_or_after(stops, first_fault),
+        )
+        if first_fault is not None
+        else None
     )
     sensor_at = (
         m.first_at_or_after(m.rising_edges(sensor), first_fault)
@@ -257,7 +316,12 @@ def compute(data: RunData, scenario: Scenario) -> dict[str, Any]:
         # a fault with no duration that ends by itself (a reboot, a trip): recover after it
         last_off = safe_at
     recovered_at = (
-        m.first_at_or_after(m.falling_edges(safe), last_off) if last_off is not None else None
+        _latest_of(
+            m.first_at_or_after(m.falling_edges(safe), last_off),
+            m.first_at_or_after(restarts, last_off),
+        )
+        if last_off is not None
+        else None
     )
     polls = poll_instants(data)
     periods = m.cycle_times(polls)

@@ -97,16 +97,21 @@ class FaultLogEntry:
     detail: dict[str, Any] = field(default_factory=dict)
 
 
+def _end_s(fault: Fault) -> float | None:
+    """When the fault ends: after its duration, or for faults that end by themselves
+    (a reboot, a bus-off) when their own time is up, so that recovery is timed from it."""
+    if isinstance(fault, GatewayRebootFault):
+        return fault.at_s + fault.offline_s
+    if isinstance(fault, BusOffFault):
+        return fault.at_s + fault.off_s
+    return None if fault.duration_s is None else fault.at_s + fault.duration_s
+
+
 class FaultScheduler:
     def __init__(self, faults: Sequence[Fault], *, targets: FaultTargets) -> None:
         self.targets = targets
         self._pending = [
-            _Pending(
-                index=i,
-                fault=f,
-                on_at_s=f.at_s,
-                off_at_s=None if f.duration_s is None else f.at_s + f.duration_s,
-            )
+            _Pending(index=i, fault=f, on_at_s=f.at_s, off_at_s=_end_s(f))
             for i, f in enumerate(faults)
         ]
         self.log: list[FaultLogEntry] = []

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from pydantic import ValidationError
 
 from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, load_config, with_endpoints
 from emulators.bl20_gateway import Bl20Gateway
@@ -71,11 +72,24 @@ class RunResult:
 def controller_config_for(
     scenario: Scenario, *, gateway_port: int, can_host: str, can_port: int, can_channel: str
 ) -> ControllerConfig:
-    """plant.yaml with the rig's endpoints and the scenario's explicit overrides."""
+    """plant.yaml with the rig's endpoints and the scenario's explicit overrides.
+
+    Raises RunError naming the field when an override is not a valid controller config.
+    """
     base = load_config(PACKAGED_PLANT_CONFIG)
     if scenario.controller:
         data = deep_merge(base.model_dump(mode="json"), scenario.controller)
-        base = ControllerConfig.model_validate(data)
+        try:
+            base = ControllerConfig.model_validate(data)
+        except ValidationError as exc:
+            problems = "; ".join(
+                f"controller.{'.'.join(str(p) for p in err['loc'])}: {err['msg']}"
+                for err in exc.errors()
+            )
+            raise RunError(
+                f"scenario {scenario.name}: its controller overrides are not a "
+                f"valid controller config: {problems}"
+            ) from exc
     return with_endpoints(
         base,
         gateway_host="127.0.0.1",
