@@ -153,6 +153,7 @@ def simulate(
                 trailing_m=pair.trailing_m,
                 belt_position_m=pos_meas,
                 belt_speed_m_s=speed_meas,
+                same_object=True,  # one object in view, as the controller knows it
             )
         if est.statistic is not None:
             out.append((t, est.statistic))

@@ -175,6 +175,7 @@ class SensorsConfig(_Frozen):
         beams=128, pitch_m=0.0025, first_beam_m=0.0025, signal_lo=0.0, signal_hi=10.0
     )
     beta: int = Field(default=1, ge=1, le=16)
+    stuck_beam_s: PositiveS = 0.3
 
 
 class SlipEstimator(enum.StrEnum):

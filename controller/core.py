@@ -25,10 +25,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from controller.config import ControllerConfig, SlipEstimator, SpeedLaw, TriggerMode
+from controller.edges import EdgePair, StuckBeamFilter
 from controller.errors import ScalingError
 from controller.profile import LavColumn, lav_column, object_length_m, reconstruct_profile
 from controller.safety import Mode, SafeCause, SafetySupervisor
@@ -141,6 +142,7 @@ class _SlipChannel:
         trailing_m: float | None,
         drive: DriveActuals,
         belt_position_m: float,
+        same_object: bool,
     ) -> SlipEstimate:
         if isinstance(self.detector, PaperSlipDetector):
             return self.detector.update(
@@ -155,6 +157,7 @@ class _SlipChannel:
             trailing_m=trailing_m,
             belt_position_m=belt_position_m,
             belt_speed_m_s=drive.velocity_m_s,
+            same_object=same_object,
         )
 
     def reset(self) -> None:
@@ -172,6 +175,7 @@ class ControllerCore:
     safety: SafetySupervisor = field(init=False)
     _slip: dict[str, _SlipChannel] = field(init=False, repr=False)
     _queue: ObjectQueue = field(init=False, repr=False)
+    _stuck: dict[str, StuckBeamFilter] = field(init=False, repr=False)
     _cycle_start_s: float | None = field(default=None, repr=False)
     _last_trigger_s: float | None = field(default=None, repr=False)
     _prev_c1: tuple[float, float] | None = field(default=None, repr=False)
@@ -196,6 +200,14 @@ class ControllerCore:
                 name="lah2", detector=_make_detector(cfg, settle_s=cfg.slip.lah2_settle_s)
             ),
         }
+        self._stuck = {
+            name: StuckBeamFilter(
+                stuck_after_s=cfg.sensors.stuck_beam_s,
+                first_beam_m=array.first_beam_m,
+                pitch_m=array.pitch_m,
+            )
+            for name, array in (("lah1", cfg.sensors.lah1), ("lah2", cfg.sensors.lah2))
+        }
         self._queue = ObjectQueue(
             pitch_m=cfg.sensors.lah1.pitch_m,
             window=cfg.singulation.front_window,
@@ -209,6 +221,22 @@ class ControllerCore:
         untriggered."""
         objects = self._queue.objects
         return bool(objects) and not objects[-1].triggered
+
+    def _hide_stuck_beams(
+        self, *, now: float, reading: StationReading, events: list[dict[str, Any]]
+    ) -> StationReading:
+        pairs: dict[str, EdgePair | None] = {}
+        for name, pair in (("lah1", reading.lah1), ("lah2", reading.lah2)):
+            filtered, event = self._stuck[name].apply(
+                now_s=now,
+                leading_beam=reading.channels[f"{name}_leading"].beam,
+                trailing_beam=reading.channels[f"{name}_trailing"].beam,
+                pair=pair,
+            )
+            if event is not None:
+                events.append({**event, "sensor": name})
+            pairs[name] = filtered
+        return replace(reading, lah1=pairs["lah1"], lah2=pairs["lah2"])
 
     def _lbb_rides_c1(self) -> bool:
         """The object LAH1's leading edge shows is untriggered (it rides C1, unpushed)."""
@@ -232,6 +260,8 @@ class ControllerCore:
             except ScalingError as exc:
                 gateway_ok = False
                 events.append({"event": "bad_image", "at_s": now, "error": str(exc)})
+        if reading is not None:
+            reading = self._hide_stuck_beams(now=now, reading=reading, events=events)
         drive_faults, heartbeat_losses = self._drive_health(inputs)
         status = self.safety.update(
             now_s=now,
@@ -366,6 +396,7 @@ class ControllerCore:
                 trailing_m=trailing_m,
                 drive=drive,
                 belt_position_m=self._belt_at_measurement_m(drive, latency_s),
+                same_object=name == "lah1" and len(self._queue.objects) == 1,
             )
             if estimate.slipping:
                 if channel.alarm_until_s is None:

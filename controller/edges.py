@@ -201,3 +201,73 @@ def decode_edge_pair(
         else first_beam_m + (trailing_beam - 1) * pitch_m
     )
     return EdgePair(leading_m=lead_m, trailing_m=trail_m, occupied=occupied)
+
+
+@dataclass(kw_only=True)
+class StuckBeamFilter:
+    """Learns a beam stuck blocked (a dirty lens) and hides its false edges.
+
+    A beam stuck blocked reads, with nothing else in view, as a one-beam object that
+    never moves (leading = trailing = that beam); with an object over it, the
+    first-beam-blocked output stays on it.  After ``stuck_after_s`` of the same one-beam
+    reading the beam is taken as stuck: an edge reported exactly at it is unknown
+    (``None``) from then on, until the array reads nothing blocked at all.
+
+    Attributes:
+        stuck_after_s: how long a motionless one-beam reading must last (s).
+        first_beam_m, pitch_m: the array's geometry, to compare edge positions (m).
+    """
+
+    stuck_after_s: float
+    first_beam_m: float
+    pitch_m: float
+    stuck_beam: int | None = None
+    _candidate: int | None = None
+    _since_s: float | None = None
+
+    def apply(
+        self,
+        *,
+        now_s: float,
+        leading_beam: int | None,
+        trailing_beam: int | None,
+        pair: EdgePair | None,
+    ) -> tuple[EdgePair | None, dict[str, object] | None]:
+        """Filter one poll's pair; returns it and an event when the stuck state changes.
+
+        ``leading_beam`` / ``trailing_beam`` are the decoded beams before the run-length
+        filter beta (a one-beam extent is exactly what beta removes).
+        """
+        event: dict[str, object] | None = None
+        if leading_beam is None and trailing_beam is None:
+            if self.stuck_beam is not None:
+                event = {"event": "stuck_beam_cleared", "at_s": now_s, "beam": self.stuck_beam}
+            self.stuck_beam = None
+            self._candidate = None
+            self._since_s = None
+            return pair, event
+        if leading_beam is not None and leading_beam == trailing_beam:
+            if self._candidate != leading_beam:
+                self._candidate, self._since_s = leading_beam, now_s
+            elif (
+                self.stuck_beam is None
+                and self._since_s is not None
+                and now_s - self._since_s >= self.stuck_after_s
+            ):
+                self.stuck_beam = leading_beam
+                event = {"event": "stuck_beam", "at_s": now_s, "beam": leading_beam}
+        else:
+            self._candidate, self._since_s = None, None
+        if self.stuck_beam is None or pair is None:
+            return pair, event
+        stuck_m = self.first_beam_m + (self.stuck_beam - 1) * self.pitch_m
+        half = 0.5 * self.pitch_m
+
+        def hide(position_m: float | None) -> float | None:
+            return (
+                None if position_m is not None and abs(position_m - stuck_m) < half else position_m
+            )
+
+        lead_m, trail_m = hide(pair.leading_m), hide(pair.trailing_m)
+        occupied = pair.occupied and not (leading_beam == trailing_beam == self.stuck_beam)
+        return EdgePair(leading_m=lead_m, trailing_m=trail_m, occupied=occupied), event

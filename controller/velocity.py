@@ -253,8 +253,13 @@ class DriftSlipDetector:
         trailing_m: float | None,
         belt_position_m: float,
         belt_speed_m_s: float,
+        same_object: bool = False,
     ) -> SlipEstimate:
-        """Feed one poll (edges in m on the LAH, belt position in m, belt speed in m/s)."""
+        """Feed one poll (edges in m on the LAH, belt position in m, belt speed in m/s).
+
+        ``same_object``: the leading and the trailing edge belong to one object (it is
+        the only one in view); its two drifts must then agree.
+        """
         belt_step = 0.0 if self._last_belt_m is None else abs(belt_position_m - self._last_belt_m)
         self._last_belt_m = belt_position_m
         allowed = belt_step + self.jump_m
@@ -282,7 +287,15 @@ class DriftSlipDetector:
             return SlipEstimate(
                 at_s=now_s, object_speed_m_s=self.last_speed_m_s, statistic=None, slipping=False
             )
-        self._fused.append(sum(drifts) / len(drifts))
+        if same_object and len(drifts) == 2:
+            # Both edges of one rigid object: a slip moves both.  Take the smaller drift
+            # when they agree in sign and none when they disagree (one edge alone moving
+            # is a stretch of a live object, or a false edge such as a stuck beam).
+            lead_d, trail_d = drifts
+            fused = min(lead_d, trail_d, key=abs) if (lead_d > 0) == (trail_d > 0) else 0.0
+        else:
+            fused = sum(drifts) / len(drifts)
+        self._fused.append(fused)
         drift_m = statistics.median(self._fused)
         self._track.append((now_s, drift_m))
         speed = None

@@ -45,7 +45,8 @@ sensors:
   lah1: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.05, latency_s: 0.013}
   lah2: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.01, latency_s: 0.013}
   lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1, latency_s: 0.014}
-  beta: 1
+  beta: 2                        # a one-beam extent is noise (a feather, dust, a stuck beam)
+  stuck_beam_s: 0.3              # a motionless one-beam reading this long: the beam is stuck
 
 slip:
   estimator: drift

@@ -49,7 +49,7 @@ def test_nested_flow_mapping_field_and_unknown_keys() -> None:
         "signal_range: 0-10V,  data_format: 16bit-standard}\n  lav_trailing",
         "signal_range: 0-11V,  data_format: 16bit-standard}\n  lav_trailing",
     )
-    text = text.replace("  beta: 1\n", "  beta: 1\n  betta: 2\n")
+    text = text.replace("  beta: 2 ", "  betta: 2\n  beta: 2 ")
     with pytest.raises(ConfigError) as info:
         parse_config(text, source="plant-copy.yaml")
     message = str(info.value)

@@ -8,7 +8,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from controller.edges import decode_edge_pair, find_runs, hex_of_scan, scan_edges
+from controller.edges import (
+    EdgePair,
+    StuckBeamFilter,
+    decode_edge_pair,
+    find_runs,
+    hex_of_scan,
+    scan_edges,
+)
 from controller.errors import ScalingError
 
 # Table I (LAV), columns k = 1..8, rows p8 (top) .. p1 (bottom), copied from the paper.
@@ -196,3 +203,45 @@ def test_object_moving_through_array_edges_track_it(n: int, length: int, shift: 
     assert edges.trailing == (trail if trail > 1 else None)
     if edges.leading is not None and edges.trailing is not None:
         assert edges.span == length
+
+
+def test_stuck_beam_is_learned_alone_and_then_hidden_under_an_object() -> None:
+    f = StuckBeamFilter(stuck_after_s=0.3, first_beam_m=0.0, pitch_m=0.005)
+    beam40_m = 39 * 0.005
+
+    def pair(lead: int | None, trail: int | None) -> EdgePair:
+        return decode_edge_pair(
+            leading_beam=lead, trailing_beam=trail, beams=120, first_beam_m=0.0, pitch_m=0.005
+        )
+
+    events = []
+    for k in range(10):  # nothing but beam 40, motionless, for 0.36 s
+        out, event = f.apply(now_s=k * 0.04, leading_beam=40, trailing_beam=40, pair=pair(40, 40))
+        if event:
+            events.append(event)
+    assert events == [{"event": "stuck_beam", "at_s": pytest.approx(0.32), "beam": 40}]
+    assert out is not None
+    assert not out.occupied  # the lone stuck beam is nothing
+    # an object upstream of it: the leading output shows beam 40, which is hidden
+    out, _ = f.apply(now_s=1.0, leading_beam=40, trailing_beam=11, pair=pair(40, 11))
+    assert out is not None
+    assert out.leading_m is None
+    assert out.trailing_m == pytest.approx(10 * 0.005)
+    # an object over it: the trailing output sticks at beam 40, hidden
+    out, _ = f.apply(now_s=2.0, leading_beam=90, trailing_beam=40, pair=pair(90, 40))
+    assert out is not None
+    assert out.trailing_m is None
+    assert out.leading_m == pytest.approx(89 * 0.005)
+    assert beam40_m == pytest.approx(0.195)
+    # nothing blocked at all: the lens is clean again
+    out, event = f.apply(now_s=3.0, leading_beam=None, trailing_beam=None, pair=pair(None, None))
+    assert event == {"event": "stuck_beam_cleared", "at_s": 3.0, "beam": 40}
+    assert f.stuck_beam is None
+
+
+def test_a_moving_one_beam_reading_is_not_a_stuck_beam() -> None:
+    f = StuckBeamFilter(stuck_after_s=0.3, first_beam_m=0.0, pitch_m=0.005)
+    for k in range(20):
+        beam = 10 + k
+        f.apply(now_s=k * 0.04, leading_beam=beam, trailing_beam=beam, pair=None)
+    assert f.stuck_beam is None

@@ -238,3 +238,26 @@ def test_settle_samples_delay_the_reference() -> None:
         for k in range(8)
     ]
     assert [o.statistic is None for o in outs] == [True] * 7 + [False]
+
+
+def test_same_object_needs_both_edges_to_drift() -> None:
+    # One object in view whose trailing output is stuck (a dirty lens) while the front
+    # rides the belt: not a slip.  The same trailing edge on another object would count.
+    def run(same: bool) -> bool:
+        det = DriftSlipDetector(threshold_m=0.006, reference_samples=3)
+        alarmed = False
+        for k in range(25):
+            belt = 0.3 * k * T
+            out = det.update(
+                now_s=k * T,
+                leading_m=0.3 + belt,
+                trailing_m=0.195,
+                belt_position_m=belt,
+                belt_speed_m_s=0.3,
+                same_object=same,
+            )
+            alarmed |= out.slipping
+        return alarmed
+
+    assert not run(True)
+    assert run(False)
