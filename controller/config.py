@@ -185,6 +185,13 @@ class SlipEstimator(enum.StrEnum):
     DRIFT = "drift"
 
 
+class SurfaceReference(enum.StrEnum):
+    """What LAH1's objects ride: a conveyor (its drive's position) or a surface LAH2 sees."""
+
+    DRIVE = "drive"
+    LAH2 = "lah2"
+
+
 class SlipConfig(_Frozen):
     """Slip detection: the paper's (5)+(6) or our drift detector."""
 
@@ -196,6 +203,8 @@ class SlipConfig(_Frozen):
     jump_m: PositiveS = 0.03
     alarm_hold_s: PositiveS = 1.0
     lah2_settle_s: float = Field(default=0.2, ge=0.0)
+    surface_reference: SurfaceReference = SurfaceReference.DRIVE
+    surface_jump_m: PositiveS = 0.1
 
 
 class TriggerMode(enum.StrEnum):

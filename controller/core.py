@@ -28,7 +28,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from controller.config import ControllerConfig, SlipEstimator, SpeedLaw, TriggerMode
+from controller.config import (
+    ControllerConfig,
+    SlipEstimator,
+    SpeedLaw,
+    SurfaceReference,
+    TriggerMode,
+)
 from controller.edges import EdgePair, StuckBeamFilter
 from controller.errors import ScalingError
 from controller.profile import LavColumn, lav_column, object_length_m, reconstruct_profile
@@ -43,6 +49,7 @@ from controller.singulation import (
     spacing_envelope,
 )
 from controller.station import StationReading, decode_image, output_word
+from controller.surface import SurfaceTracker
 from controller.tracking import ObjectQueue
 from controller.velocity import DriftSlipDetector, PaperSlipDetector, SlipEstimate
 
@@ -176,6 +183,8 @@ class ControllerCore:
     _slip: dict[str, _SlipChannel] = field(init=False, repr=False)
     _queue: ObjectQueue = field(init=False, repr=False)
     _stuck: dict[str, StuckBeamFilter] = field(init=False, repr=False)
+    _surface: SurfaceTracker = field(init=False, repr=False)
+    _surface_prev: tuple[float, float] | None = field(default=None, repr=False)
     _cycle_start_s: float | None = field(default=None, repr=False)
     _last_trigger_s: float | None = field(default=None, repr=False)
     _prev_c1: tuple[float, float] | None = field(default=None, repr=False)
@@ -208,6 +217,7 @@ class ControllerCore:
             )
             for name, array in (("lah1", cfg.sensors.lah1), ("lah2", cfg.sensors.lah2))
         }
+        self._surface = SurfaceTracker(jump_m=cfg.slip.surface_jump_m)
         self._queue = ObjectQueue(
             pitch_m=cfg.sensors.lah1.pitch_m,
             window=cfg.singulation.front_window,
@@ -221,6 +231,26 @@ class ControllerCore:
         untriggered."""
         objects = self._queue.objects
         return bool(objects) and not objects[-1].triggered
+
+    def _surface_step(self, *, now: float, reading: StationReading) -> DriveActuals | None:
+        """The LAH2-measured surface as if it were a drive (``surface_reference: lah2``)."""
+        if self.config.slip.surface_reference is not SurfaceReference.LAH2:
+            return None
+        pair = reading.lah2
+        epoch = self._surface.epoch
+        position = self._surface.update(
+            leading_m=None if pair is None else pair.leading_m,
+            trailing_m=None if pair is None else pair.trailing_m,
+        )
+        if position is None or self._surface.epoch != epoch:
+            self._slip["lah1"].reset()  # continuity lost: re-reference the objects
+            self._surface_prev = None
+            return None if position is None else DriveActuals(velocity_m_s=0.0, position_m=position)
+        speed = 0.0
+        if self._surface_prev is not None and now > self._surface_prev[0]:
+            speed = (position - self._surface_prev[1]) / (now - self._surface_prev[0])
+        self._surface_prev = (now, position)
+        return DriveActuals(velocity_m_s=speed, position_m=position)
 
     def _hide_stuck_beams(
         self, *, now: float, reading: StationReading, events: list[dict[str, Any]]
@@ -373,10 +403,16 @@ class ControllerCore:
     ) -> bool:
         alarm = False
         sensors = self.config.sensors
-        for name, pair, drive, latency_s in (
+        channels: tuple[tuple[str, EdgePair | None, DriveActuals | None, float], ...] = (
             ("lah1", reading.lah1, inputs.c1, sensors.lah1.latency_s),
             ("lah2", reading.lah2, inputs.c2, sensors.lah2.latency_s),
-        ):
+        )
+        if self.config.slip.surface_reference is SurfaceReference.LAH2:
+            # LAH2 measures the surface itself; both arrays are read in the same poll,
+            # so there is no latency between them.
+            surface = self._surface_step(now=now, reading=reading)
+            channels = (("lah1", reading.lah1, surface, 0.0),)
+        for name, pair, drive, latency_s in channels:
             channel = self._slip[name]
             if drive is None or pair is None:
                 channel.reset()

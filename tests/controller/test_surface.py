@@ -1,0 +1,90 @@
+"""Surface position from marker edges (Example 2's platform and rods), and slip of an
+object against it (slip.surface_reference: lah2)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from controller.config import SurfaceReference
+from controller.core import ControllerCore, DriveActuals, PollInputs
+from controller.surface import SurfaceTracker
+from tests.controller.helpers import image, lah_beam_of, plant_config
+
+T = 0.04
+
+
+@given(st.lists(st.floats(-0.06, 0.06), min_size=2, max_size=40))
+def test_position_follows_the_markers_while_they_stay_in_view(steps: list[float]) -> None:
+    tracker = SurfaceTracker(jump_m=0.1)
+    x = 0.0
+    start = tracker.update(leading_m=0.45, trailing_m=0.25)
+    assert start == 0.0
+    for step in steps:
+        x += step
+        position = tracker.update(leading_m=0.45 + x, trailing_m=0.25 + x)
+        assert position == pytest.approx(x, abs=1e-9)
+    assert tracker.epoch == 1
+
+
+def test_one_marker_out_of_range_keeps_the_position_continuous() -> None:
+    tracker = SurfaceTracker(jump_m=0.1)
+    tracker.update(leading_m=0.45, trailing_m=0.25)
+    assert tracker.update(leading_m=None, trailing_m=0.30) == pytest.approx(0.05)
+    # the leading marker comes back: tied anew against the trailing one
+    assert tracker.update(leading_m=0.52, trailing_m=0.32) == pytest.approx(0.07)
+    assert tracker.update(leading_m=0.53, trailing_m=None) == pytest.approx(0.08)
+    assert tracker.epoch == 1
+    # both gone, then back: continuity is lost, a new epoch starts
+    assert tracker.update(leading_m=None, trailing_m=None) is None
+    assert tracker.update(leading_m=0.4, trailing_m=0.2) == 0.0
+    assert tracker.epoch == 2
+
+
+def run_platform(*, slip_m: float) -> list[bool]:
+    """Broiler on LAH1 and two rods on LAH2 on an oscillating platform; the broiler
+    slips by ``slip_m`` over 0.1 s from t = 0.6 s."""
+    cfg = plant_config()
+    cfg = cfg.model_copy(
+        update={
+            "slip": cfg.slip.model_copy(update={"surface_reference": SurfaceReference.LAH2}),
+        }
+    )
+    core = ControllerCore(config=cfg)
+    alarms = []
+    for k in range(40):
+        now = k * T
+        x = 0.1 * math.cos(2 * math.pi * 1.9 * now)  # Example 2's 1.90 Hz
+        slip = slip_m * min(1.0, max(0.0, (now - 0.6) / 0.1))
+        front = 0.35 + x - slip
+        rear = front - 0.28
+        rod_down = 0.42 + x
+        rod_up = 0.22 + x - 0.006
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(
+                    lah1=(lah_beam_of(front), (lah_beam_of(rear) or 0) + 1),
+                    lah2=(lah_beam_of(rod_down), (lah_beam_of(rod_up) or 0) + 1),
+                ),
+                c1=DriveActuals(velocity_m_s=0.0, position_m=0.0),
+                c2=DriveActuals(velocity_m_s=0.0, position_m=0.0),
+                singulator=DriveActuals(velocity_m_s=0.0, position_m=0.0),
+            )
+        )
+        alarms.append(bool(cmd.output_word & 0b1))
+    return alarms
+
+
+def test_no_alarm_while_the_broiler_holds_on_the_platform() -> None:
+    assert not any(run_platform(slip_m=0.0))
+
+
+def test_a_slip_on_the_platform_is_detected() -> None:
+    alarms = run_platform(slip_m=0.03)
+    assert not any(alarms[:15])  # before the slip (t < 0.6 s)
+    assert any(alarms[15:22])  # within about 0.2 s of its start
