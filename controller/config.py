@@ -198,6 +198,7 @@ class SlipConfig(_Frozen):
     estimator: SlipEstimator = SlipEstimator.DRIFT
     v_m_m_s: PositiveS = 0.30
     drift_threshold_m: PositiveS = 0.006
+    drift_per_speed_s: float = Field(default=0.003, ge=0.0, le=0.1)
     reference_samples: int = Field(default=5, ge=1)
     smoothing_samples: int = Field(default=1, ge=1)
     jump_m: PositiveS = 0.03

@@ -25,8 +25,9 @@ BaseNode402 otherwise falls back to SDO or times out (HARDWARE.md pitfalls).
 
 The trigger (singulator): one new set-point of one finger pitch: a frame with target
 position += pitch and controlword 0x000F, then the same with 0x001F (bit 4 new
-set-point rising: that frame is the trigger instant); bit 4 drops back to 0x000F with
-the next poll's frame.
+set-point rising: that frame is the trigger instant).  Bit 4 stays up in the following
+polls' frames until the drive acknowledges the set-point (statusword bit 12), then
+drops to 0x000F: a lost trigger frame is repeated by the next poll.
 
 Library seams: canopen's BaseNode402 state changes block (polling loops with their own
 ``time.monotonic`` timeouts); they are only used at start-up and recovery, never inside
@@ -56,6 +57,7 @@ CW_ENABLE_OPERATION = 0x000F
 CW_NEW_SET_POINT = 0x0010
 SW_STATE_MASK = 0x004F
 SW_FAULT = 0x0008
+SW_SET_POINT_ACK = 0x1000
 MODE_PROFILE_POSITION = 1
 MODE_PROFILE_VELOCITY = 3
 NMT_BOOT_UP = 0x00
@@ -379,8 +381,13 @@ class DriveBus:
             self._transmit(state)
         drum = self._drives[DriveRole.SINGULATOR]
         if drum.set_point_high:
-            drum.node.rpdo[1]["Controlword"].raw = CW_ENABLE_OPERATION
-            drum.set_point_high = False
+            # CiA 402 handshake: bit 4 stays up until the drive acknowledges the set-point
+            # (statusword bit 12).  A lost trigger frame is so repeated by the next poll's
+            # frame (the trigger then one poll late); after the ack bit 4 drops.
+            statusword = int(drum.node.tpdo_values.get(0x6041, 0))
+            if statusword & SW_SET_POINT_ACK:
+                drum.node.rpdo[1]["Controlword"].raw = CW_ENABLE_OPERATION
+                drum.set_point_high = False
             self._transmit(drum)
 
     def trigger(self) -> None:
@@ -449,6 +456,10 @@ class DriveBus:
             fault=fault,
             heartbeat_ok=heartbeat_ok,
         )
+
+    def statusword(self, role: DriveRole) -> int:
+        """The drive's last statusword (0x6041) from its TPDO1."""
+        return int(self._drives[role].node.tpdo_values.get(0x6041, 0))
 
     def singulator_position_counts(self) -> int:
         """The drum's position actual (0x6064) in its own position units."""

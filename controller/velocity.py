@@ -205,6 +205,9 @@ class DriftSlipDetector:
         settle_samples: polls ignored after an edge is (re)acquired before its reference
             is taken (an object handed over from another belt or the drum is still
             settling on this one).
+        threshold_per_speed_s: the threshold grows by this times the belt speed (s):
+            an error of the sensor latency compensation shows as a drift proportional
+            to the speed (1 ms at 1.2 m/s is 1.2 mm).
     """
 
     threshold_m: float
@@ -213,6 +216,7 @@ class DriftSlipDetector:
     smoothing_samples: int = 1
     slope_samples: int = 5
     settle_samples: int = 0
+    threshold_per_speed_s: float = 0.0
     _lead: _EdgeDrift = field(init=False, repr=False)
     _trail: _EdgeDrift = field(init=False, repr=False)
     _fused: deque[float] = field(init=False, repr=False)
@@ -303,11 +307,12 @@ class DriftSlipDetector:
             speed = belt_speed_m_s + _slope(self._track)
         self.last_speed_m_s = speed
         statistic = abs(drift_m)
+        threshold = self.threshold_m + self.threshold_per_speed_s * abs(belt_speed_m_s)
         return SlipEstimate(
             at_s=now_s,
             object_speed_m_s=speed,
             statistic=statistic,
-            slipping=statistic > self.threshold_m,
+            slipping=statistic > threshold,
         )
 
 

@@ -52,6 +52,7 @@ slip:
   estimator: drift
   v_m_m_s: 0.30
   drift_threshold_m: 0.006      # bench/slip.py: zero false alarms at 4.9 mm (40 ms polls)
+  drift_per_speed_s: 0.003      # + 3 ms x belt speed: the latency compensation's uncertainty
   reference_samples: 5
   smoothing_samples: 1
   jump_m: 0.03

@@ -141,6 +141,7 @@ class FakeDrive:
         self.set_points: list[int] = []
         self.faulted = False
         self.tpdo_paused = False
+        self.deaf = False
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"fake-drive-{node_id}", daemon=True)
@@ -150,6 +151,8 @@ class FakeDrive:
         del can_id, timestamp
         cw, target = struct.unpack_from("<Hi", bytes(data))
         with self.lock:
+            if self.deaf:
+                return  # a lost frame
             previous = self.controlword
             self.controlword = cw
             if self.faulted:
@@ -168,6 +171,8 @@ class FakeDrive:
                 if cw & 0x10 and not previous & 0x10 and self.statusword & 0x6F == 0x27:
                     self.set_points.append(target)
                     self.position_um = target
+                # set-point acknowledge (bit 12) echoes the new-set-point bit
+                self.statusword = (self.statusword & ~0x1000) | (0x1000 if cw & 0x10 else 0)
             else:
                 self.target = target if self.statusword & 0x6F == 0x27 else 0
 

@@ -171,3 +171,35 @@ def test_stale_tpdo_is_a_drive_fault(bench: Bench) -> None:
     assert bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).heartbeat_ok
     bench.drives[DriveRole.C1].tpdo_paused = False
     assert wait_for(lambda: bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).fault is None)
+
+
+def test_new_set_point_bit_is_held_until_acknowledged(bench: Bench) -> None:
+    bench.bus.start()
+    drum = bench.drives[DriveRole.SINGULATOR]
+    bench.bus.trigger()
+    assert wait_for(lambda: len(drum.set_points) == 1)
+    # the drive acknowledges (statusword bit 12); the next poll's frame drops bit 4
+    assert wait_for(
+        lambda: (
+            int(bench.bus._drives[DriveRole.SINGULATOR].node.tpdo_values.get(0x6041, 0)) & 0x1000
+            != 0
+        )
+    )
+    bench.bus.command_speeds(c1_speed_m_s=0.0, c2_speed_m_s=0.0)
+    assert wait_for(lambda: drum.controlword & 0x10 == 0)
+    bench.bus.trigger()
+    assert wait_for(lambda: len(drum.set_points) == 2)
+
+
+def test_a_lost_trigger_frame_is_repeated_by_the_next_poll(bench: Bench) -> None:
+    bench.bus.start()
+    drum = bench.drives[DriveRole.SINGULATOR]
+    with drum.lock:
+        drum.deaf = True  # the next RPDO frames are lost
+    bench.bus.trigger()
+    time.sleep(0.05)
+    assert drum.set_points == []
+    with drum.lock:
+        drum.deaf = False
+    bench.bus.command_speeds(c1_speed_m_s=0.0, c2_speed_m_s=0.0)  # the next poll
+    assert wait_for(lambda: drum.set_points == [1571])
