@@ -203,7 +203,7 @@ class SlipConfig(_Frozen):
     smoothing_samples: int = Field(default=1, ge=1)
     jump_m: PositiveS = 0.03
     alarm_hold_s: PositiveS = 1.0
-    lah2_settle_s: float = Field(default=0.2, ge=0.0)
+    lah2_settle_s: float = Field(default=0.4, ge=0.0)
     surface_reference: SurfaceReference = SurfaceReference.DRIVE
     surface_jump_m: PositiveS = 0.1
 

@@ -131,7 +131,7 @@ def _make_detector(
         reference_samples=slip.reference_samples,
         smoothing_samples=slip.smoothing_samples,
         jump_m=slip.jump_m,
-        settle_samples=math.ceil(settle_s / config.gateway.poll_period_s - 1e-9),
+        settle_samples=max(1, math.ceil(settle_s / config.gateway.poll_period_s - 1e-9)),
         threshold_per_speed_s=slip.drift_per_speed_s,
     )
 

@@ -34,6 +34,10 @@ from controller.eventlog import EventLog
 DRIVE_RETRY_S = 5.0
 """Seconds between attempts to enable drives that failed to start."""
 
+IMMEDIATE_TRIGGER_S = 0.003
+"""A trigger due within this of the poll (the time the poll's other I/O may take) is sent
+at its instant before that I/O (s)."""
+
 
 class Clock(Protocol):
     """Monotonic time source (s) with an interruptible sleep."""
@@ -259,6 +263,18 @@ class ControllerRuntime:
             )
         )
         self.last_commands = commands
+        trigger_sent = False
+        if (
+            commands.trigger is not None
+            and self._drives_ok
+            and commands.trigger.fire_at_s <= self.clock.now() + IMMEDIATE_TRIGGER_S
+        ):
+            # Due before the rest of this poll's I/O could be done: wait for the instant
+            # and send the set-point first.
+            if not self.clock.sleep_until(commands.trigger.fire_at_s, self.stop):
+                return
+            self._send_trigger(planned_at_s=commands.trigger.fire_at_s, now_s=now_s)
+            trigger_sent = True
         for event in commands.events:
             self.log.write(event)
         if self._drives_ok:
@@ -281,24 +297,27 @@ class ControllerRuntime:
             pass
         except GatewayError as exc:
             self.log.write({"event": "gateway_error", "at_s": now_s, "error": str(exc)})
-        if commands.trigger is not None and self._drives_ok:
+        if commands.trigger is not None and self._drives_ok and not trigger_sent:
             if not self.clock.sleep_until(commands.trigger.fire_at_s, self.stop):
                 return
-            try:
-                self.drives.trigger()
-            except DriveError as exc:
-                self.log.write({"event": "drive_error", "at_s": now_s, "error": str(exc)})
-                return
-            sent_at = self.clock.now()
-            self.core.note_trigger_sent(at_s=sent_at)
-            self.log.write(
-                {
-                    "event": "trigger_sent",
-                    "at_s": sent_at,
-                    "planned_at_s": commands.trigger.fire_at_s,
-                    "late_s": sent_at - commands.trigger.fire_at_s,
-                }
-            )
+            self._send_trigger(planned_at_s=commands.trigger.fire_at_s, now_s=now_s)
+
+    def _send_trigger(self, *, planned_at_s: float, now_s: float) -> None:
+        try:
+            self.drives.trigger()
+        except DriveError as exc:
+            self.log.write({"event": "drive_error", "at_s": now_s, "error": str(exc)})
+            return
+        sent_at = self.clock.now()
+        self.core.note_trigger_sent(at_s=sent_at)
+        self.log.write(
+            {
+                "event": "trigger_sent",
+                "at_s": sent_at,
+                "planned_at_s": planned_at_s,
+                "late_s": sent_at - planned_at_s,
+            }
+        )
 
     def run(self, *, max_cycles: int | None = None) -> LoopStats:
         """Run the loop until :attr:`stop` is set; then shut down safely."""

@@ -203,8 +203,9 @@ class DriftSlipDetector:
             beam) that would otherwise set the threshold.
         slope_samples: window of the least-squares slope for the speed estimate.
         settle_samples: polls ignored after an edge is (re)acquired before its reference
-            is taken (an object handed over from another belt or the drum is still
-            settling on this one).
+            is taken: at least the first (it may be the input filter's transient on the
+            way to the new edge), more where an object handed over from another belt or
+            the drum is still settling on this one.
         threshold_per_speed_s: the threshold grows by this times the belt speed (s):
             an error of the sensor latency compensation shows as a drift proportional
             to the speed (1 ms at 1.2 m/s is 1.2 mm).
@@ -215,7 +216,7 @@ class DriftSlipDetector:
     jump_m: float = 0.03
     smoothing_samples: int = 1
     slope_samples: int = 5
-    settle_samples: int = 0
+    settle_samples: int = 1
     threshold_per_speed_s: float = 0.0
     _lead: _EdgeDrift = field(init=False, repr=False)
     _trail: _EdgeDrift = field(init=False, repr=False)

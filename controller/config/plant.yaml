@@ -57,7 +57,7 @@ slip:
   smoothing_samples: 1
   jump_m: 0.03
   alarm_hold_s: 1.0
-  lah2_settle_s: 0.2             # objects handed over by the drum settle on C2 before LAH2 watches them
+  lah2_settle_s: 0.4             # objects handed over by the drum settle on C2 before LAH2 watches them
   surface_reference: drive       # drive: LAH1 objects against C1's position; lah2: against markers LAH2 sees
   surface_jump_m: 0.1            # lah2 reference: a marker edge step above this is another marker
 
