@@ -24,7 +24,7 @@ import numpy as np
 from controller.config import ControllerConfig, load_config
 from rig import metrics as m
 from rig.recorder import read_jsonl
-from rig.runner import PLANT_X_ORIGIN_M, geometry_parameters
+from rig.runner import PLANT_X_ORIGIN_M
 from rig.scenario import (
     AllPresented,
     CycleTime,
@@ -62,6 +62,7 @@ class RunData:
     outputs: list[dict[str, Any]]
     can: list[dict[str, Any]]
     events: list[dict[str, Any]]
+    plant_parameters: dict[str, Any]
 
     def t(self, clock_s: float) -> float:
         return clock_s - float(self.run["origin_clock_s"])
@@ -89,6 +90,7 @@ def load_run(out: Path) -> RunData:
         modbus=read_jsonl(out / "modbus.jsonl"),
         outputs=read_jsonl(out / "outputs.jsonl"),
         can=read_jsonl(out / "can.jsonl"),
+        plant_parameters=json.loads((out / "plant_parameters.json").read_text()),
         events=read_jsonl(out / "events.jsonl"),
     )
 
@@ -245,8 +247,7 @@ def true_slips(data: RunData, scenario: Scenario) -> list[tuple[int, m.Interval]
     """Slip intervals of each object in truth, while it is on C1 in front of the sensors
     and not held against the drum (there the belt slides under it by design)."""
     t = data.trace["plant_time_s"]
-    geometry = geometry_parameters(data.config)
-    end_m = float(scenario.plant.parameters.get("c1_end_m", geometry["c1_end_m"]))
+    end_m = float(data.plant_parameters["c1_end_m"])
     out = []
     for k in range(1, len(scenario.plant.objects) + 1):
         front = data.trace[f"obj{k}_front_m"]

@@ -193,10 +193,11 @@ def write_suite_report(folder: Path, runs: list[RunSummary]) -> Path:
         )
         sections.append(f"<h2>{html.escape(r.name)}</h2>{_table(r.expectations)}{imgs}")
     total = sum(1 for r in runs if r.passed)
+    verdict = "pass" if total == len(runs) else "fail"
+    banner = f"<p class='banner {verdict}'>{total} of {len(runs)} scenarios passed</p>"
     body = f"""<!doctype html><html><head><meta charset="utf-8"><title>FAT report</title>
 {STYLE}</head><body><h1>Factory acceptance test</h1>
-<p class='banner {"pass" if total == len(runs) else "fail"}'>{total} of {len(runs)} scenarios
-passed</p><table class='verdicts'><tr><th>scenario</th><th>duration</th><th>verdict</th>
+{banner}<table class='verdicts'><tr><th>scenario</th><th>duration</th><th>verdict</th>
 <th>failed requirements</th></tr>{"".join(rows)}</table>{"".join(sections)}</body></html>"""
     path = folder / "report.html"
     path.write_text(body, encoding="utf-8")

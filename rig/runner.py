@@ -300,6 +300,8 @@ async def run_scenario(
             can_channel=hub.url.channel,
         )
         params = {**geometry_parameters(config), **plant_parameters(scenario)}
+        # the plant as built: evaluation reads the geometry from here, not from defaults
+        (out / "plant_parameters.json").write_text(json.dumps(params, indent=2, sort_keys=True))
         plant = Plant(fmu_path, parameters=params, inputs=scenario.inputs)
         columns = truth_columns(len(scenario.plant.objects))
         locked = LockedPlant(plant, clock=clock, tick_s=TICK_S, record=columns)
