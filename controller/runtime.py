@@ -34,6 +34,9 @@ from controller.eventlog import EventLog
 DRIVE_RETRY_S = 5.0
 """Seconds between attempts to enable drives that failed to start."""
 
+GATEWAY_ERROR_LOG_S = 1.0
+"""Minimum spacing of gateway error records in the event log (s)."""
+
 IMMEDIATE_TRIGGER_S = 0.003
 """A trigger due within this of the poll (the time the poll's other I/O may take) is sent
 at its instant before that I/O (s)."""
@@ -200,6 +203,8 @@ class ControllerRuntime:
         self._drives_ok = False
         self._next_drive_attempt_s = float("-inf")
         self.last_commands: Commands | None = None
+        self._gateway_error_logged_at_s = float("-inf")
+        self._gateway_errors_suppressed = 0
 
     def _start_drives(self, now_s: float) -> None:
         if self._drives_ok or now_s < self._next_drive_attempt_s:
@@ -248,7 +253,7 @@ class ControllerRuntime:
             reachable = False
         except GatewayError as exc:
             gateway_error = str(exc)
-            self.log.write({"event": "gateway_error", "at_s": now_s, "error": gateway_error})
+            self._log_gateway_error(now_s=now_s, error=gateway_error)
         actuals = self._actuals(now_s)
         commands = self.core.step(
             PollInputs(
@@ -296,11 +301,28 @@ class ControllerRuntime:
         except GatewayUnavailableError:
             pass
         except GatewayError as exc:
-            self.log.write({"event": "gateway_error", "at_s": now_s, "error": str(exc)})
+            self._log_gateway_error(now_s=now_s, error=str(exc))
         if commands.trigger is not None and self._drives_ok and not trigger_sent:
             if not self.clock.sleep_until(commands.trigger.fire_at_s, self.stop):
                 return
             self._send_trigger(planned_at_s=commands.trigger.fire_at_s, now_s=now_s)
+
+    def _log_gateway_error(self, *, now_s: float, error: str) -> None:
+        """At most one gateway error record per second (an outage fails every poll);
+        the count of those left out goes with the next record."""
+        if now_s - self._gateway_error_logged_at_s < GATEWAY_ERROR_LOG_S:
+            self._gateway_errors_suppressed += 1
+            return
+        self.log.write(
+            {
+                "event": "gateway_error",
+                "at_s": now_s,
+                "error": error,
+                "suppressed_since_last": self._gateway_errors_suppressed,
+            }
+        )
+        self._gateway_error_logged_at_s = now_s
+        self._gateway_errors_suppressed = 0
 
     def _send_trigger(self, *, planned_at_s: float, now_s: float) -> None:
         try:

@@ -178,6 +178,10 @@ def test_gateway_loss_safe_state_and_recovery(make_rig: Callable[..., Rig]) -> N
     new = rig.server.writes[writes_before:]
     assert new[0] & 0b1000
     assert wait_for(lambda: not rig.server.writes[-1] & 0b1000)
+    # every poll of the outage failed, but the log holds at most one record a second
+    # (the outage here lasts well under 2 s)
+    errors = [e for e in rig.events() if e["event"] == "gateway_error"]
+    assert 1 <= len(errors) <= 2
 
 
 def test_sensor_fault_sets_do1_and_drive_fault_recovers_by_reset(
