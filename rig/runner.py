@@ -5,7 +5,7 @@ emulator, the CAN hub and the three drive emulators; the production controller r
 a subprocess with a config that differs from ``controller/config/plant.yaml`` only in its
 endpoints (plus the scenario's explicit overrides). Plant time 0 is the instant the
 controller is up at the interfaces (its first output-image write and all three drives
-OPERATION ENABLED); until then the plant is held at t = 0.
+OPERATION ENABLED) plus the scenario's ``settle_s``; until then the plant is held at t = 0.
 
 Files (ARCHITECTURE.md "Runs, files and names") are written as the run goes, so a run
 cut short leaves readable files and a ``run.json`` that says so.
@@ -391,6 +391,12 @@ async def run_scenario(
                     f"{recorder.output_writes}); see {out / 'controller.log'}"
                 )
             show.show(plant_time_s=0.0, phase="waiting for the controller")
+            await asyncio.sleep(0.01)
+        recorder.event("controller_up")
+        settle_until_s = clock.now_s() + scenario.settle_s
+        while clock.now_s() < settle_until_s:
+            feed_now()
+            show.show(plant_time_s=0.0, phase="settling")
             await asyncio.sleep(0.01)
 
         locked.start()

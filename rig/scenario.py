@@ -49,6 +49,8 @@ class ObjectSpec(_Strict):
     shape: Literal["box", "triangle", "broiler", "rod"] = "broiler"
     length_m: Positive = 0.25
     height_m: Positive = 0.20
+    # bottom of the silhouette above the surface; negative: under it (Example 2's rods)
+    y0_m: float = 0.0
     mass_kg: NonNegative = 2.0
     mu_s: NonNegative = 0.6
     mu_k: NonNegative = 0.5
@@ -389,6 +391,10 @@ class Scenario(_Strict):
     description: str = ""
     seed: int = 0
     duration_s: PositiveS
+    # once the controller is up, the plant is held still this long before t = 0, so
+    # that the controller's estimators start from a still scene, as on a line that has
+    # been running (a real release, such as Example 2's, starts from rest too)
+    settle_s: NonNegative = 0.5
     plant: PlantSpec = PlantSpec()
     sensors: SensorsSpec = SensorsSpec()
     # a station YAML relative to the scenario file; None: emulators/stations/default.yaml
@@ -506,6 +512,7 @@ def plant_parameters(scenario: Scenario) -> dict[str, float | int | bool]:
                 f"obj{k}_shape": SHAPES[obj.shape],
                 f"obj{k}_length_m": obj.length_m,
                 f"obj{k}_height_m": obj.height_m,
+                f"obj{k}_y0_m": obj.y0_m,
                 f"obj{k}_x0_m": front_m + shift_m,
                 f"obj{k}_mass_kg": obj.mass_kg,
                 f"obj{k}_mu_s": obj.mu_s,

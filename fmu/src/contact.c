@@ -39,7 +39,8 @@ double object_top_m(const Object *o, double u_m) {
 int object_covers(const Object *o, double x_m, double y_m) {
     const double rear = o->front_m - o->length_m;
     const double top = object_top_m(o, x_m - rear);
-    return top >= 0.0 && y_m >= 0.0 && y_m <= top;
+    const double y = y_m - o->y0_m; /* height above the silhouette's bottom */
+    return top >= 0.0 && y >= 0.0 && y <= top;
 }
 
 int object_can_stick(const Object *o, double surface_accel_m_s2, double g_m_s2) {

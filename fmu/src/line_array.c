@@ -22,10 +22,10 @@ static void mark_objects(const LineArray *la, unsigned char *blocked, const Obje
         const double rear = o->front_m - o->length_m;
         if (!active[k]) continue;
         if (la->vertical) {
-            /* beams y0 + (i-1) pitch at x: blocked from the surface up to the top there */
+            /* beams y0 + (i-1) pitch at x: blocked from the silhouette's bottom to its top */
             const double top = object_top_m(o, la->x_m - rear);
             for (beam = 1; beam <= la->beams; ++beam) {
-                const double y = la->height_m + (beam - 1) * la->pitch_m;
+                const double y = la->height_m + (beam - 1) * la->pitch_m - o->y0_m;
                 if (top < 0.0 || y > top) break;
                 if (y >= 0.0) blocked[beam] = 1;
             }

@@ -332,6 +332,7 @@ int model_initialize(ModelState *s, char *err, size_t err_size) {
         o->shape = (Shape)s->i[I_OBJ_SHAPE(k)];
         o->length_m = s->r[R_OBJ_LENGTH_M(k)];
         o->height_m = s->r[R_OBJ_HEIGHT_M(k)];
+        o->y0_m = s->r[R_OBJ_Y0_M(k)];
         o->mass_kg = s->r[R_OBJ_MASS_KG(k)];
         o->mu_s = s->r[R_OBJ_MU_S(k)];
         o->mu_k = s->r[R_OBJ_MU_K(k)];

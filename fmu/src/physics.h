@@ -45,6 +45,7 @@ typedef struct {
     Shape shape;
     double length_m;
     double height_m;
+    double y0_m; /* bottom of the silhouette above the surface; < 0: under it (rods) */
     double mass_kg;
     double mu_s;
     double mu_k;
@@ -56,7 +57,7 @@ typedef struct {
 } Object;
 
 /* Height of the silhouette at local coordinate u_m from the rear (0..length), or a
- * negative number outside the object. The silhouette spans [0, height] vertically. */
+ * negative number outside the object. The silhouette spans [y0, y0 + height]. */
 double object_top_m(const Object *o, double u_m);
 /* True when the point (x_m, y_m) lies inside the object's side silhouette. */
 int object_covers(const Object *o, double x_m, double y_m);
