@@ -288,7 +288,7 @@ class CanConfig(_Frozen):
 class SafetyConfig(_Frozen):
     """Safe-state causes and recovery."""
 
-    sensor_fault_polls: int = Field(default=3, ge=1)
+    sensor_fault_polls: int = Field(default=2, ge=1)
     recovery_healthy_polls: int = Field(default=25, ge=1)
     auto_recover: bool = True
     max_consecutive_overruns: int = Field(default=10, ge=1)

@@ -98,7 +98,7 @@ can:
   profile_accel_m_s2: 4.0        # 0x6083 profile acceleration; below mu g = 4.9 m/s^2: no slip
 
 safety:
-  sensor_fault_polls: 3
+  sensor_fault_polls: 2          # a wire break is a sensor fault within two polls
   recovery_healthy_polls: 25
   auto_recover: true
   max_consecutive_overruns: 10

@@ -147,7 +147,8 @@ def test_running_lamp_toggles_and_safe_state_on_sensor_fault_then_recovery() -> 
         )
         for k in range(3)
     ]
-    assert [c.safe_state for c in cmds] == [False, False, True]
+    # plant.yaml debounces a sensor fault over two polls: the second faulty poll is safe
+    assert [c.safe_state for c in cmds] == [False, True, True]
     safe = cmds[-1]
     assert (safe.c1_speed_m_s, safe.c2_speed_m_s) == (0.0, 0.0)
     assert safe.output_word == 0b1010  # do1 sensor fault + do3 safe state, lamp off
