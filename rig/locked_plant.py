@@ -104,14 +104,22 @@ class LockedPlant:
 
     def tick(self) -> None:
         """One ticker step: advance to now, record a row, note the lag behind the clock."""
-        self.advance_to_now()
+        self.record_now()
         self.health.ticks += 1
+        # what stepping and recording cost shows as the clock running ahead of the plant
+        self.health.lag_samples_s.append(max(0.0, self.rig_time_s() - self.plant.time_s))
+
+    def record_now(self) -> None:
+        """Advance to now and record a row: the ticker's, and also one at each interface
+        event that metrics are read at (a request, a drum frame), so that the truth there
+        is exact whatever the ticker's timing."""
+        if not self.started:
+            return
+        self.advance_to_now()
         if self.on_row is not None and self.record:
             row: Row = {"rig_time_s": self.rig_time_s(), "plant_time_s": self.plant.time_s}
             row.update(self.plant.get(self.record))
             self.on_row(row)
-        # what stepping and recording cost shows as the clock running ahead of the plant
-        self.health.lag_samples_s.append(max(0.0, self.rig_time_s() - self.plant.time_s))
 
     async def run_ticker(self, stop: asyncio.Event, *, until_s: float | None = None) -> None:
         """Tick every ``tick_s`` until ``stop`` is set or plant time reaches ``until_s``."""

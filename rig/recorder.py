@@ -1,8 +1,10 @@
 """The run's interface recorder: every Modbus event, every CAN frame, every output-image
 change and every rig event, each written as one JSON line the moment it happens.
 
-JSON lines with a flush per line: a run killed at any instant leaves files that are
-readable up to their last line. Times are the rig clock's (``clock_s``); the run's origin
+JSON lines, flushed by the plant ticker every 50 ms (:meth:`InterfaceRecorder.flush`)
+and at the end: a run killed at any instant leaves files readable up to their last
+complete line, losing at most the last 50 ms. (A flush per line cost a system call per
+CAN frame, some 3,000 a second.) Times are the rig clock's (``clock_s``); the run's origin
 (plant time 0 on that clock) is in ``run.json``.
 """
 
@@ -18,12 +20,16 @@ from emulators.modbus_server import ModbusEvent
 
 
 class JsonLines:
-    """An append-only JSON-lines file, flushed after every line."""
+    """An append-only JSON-lines file; :meth:`flush` pushes what is buffered to the OS."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self._file: IO[str] | None = path.open("w", encoding="utf-8", buffering=1)
+        self._file: IO[str] | None = path.open("w", encoding="utf-8")
         self.lines = 0
+
+    def flush(self) -> None:
+        if self._file is not None:
+            self._file.flush()
 
     def write(self, record: dict[str, Any]) -> None:
         if self._file is None:
@@ -95,6 +101,11 @@ class InterfaceRecorder:
 
     def event(self, kind: str, **detail: Any) -> None:
         self.events.write({"clock_s": self.clock_s(), "event": kind, **detail})
+        self.events.flush()  # rare and telling: always on disk at once
+
+    def flush(self) -> None:
+        for f in (self.modbus, self.can, self.outputs, self.events):
+            f.flush()
 
     def close(self) -> None:
         for f in (self.modbus, self.can, self.outputs, self.events):

@@ -31,7 +31,7 @@ from pydantic import ValidationError
 
 from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, load_config, with_endpoints
 from emulators.bl20_gateway import Bl20Gateway
-from emulators.can_hub import CanHub
+from emulators.can_hub import CanFrame, CanHub
 from emulators.can_recorder import CanRecorder
 from emulators.cia402_drive import DriveHost, State402, build_rig_drives
 from emulators.modbus_server import Bl20ModbusServer
@@ -291,6 +291,15 @@ async def run_scenario(
         await hub.start()
         hub.add_tap(can_asc)
         hub.add_tap(recorder.can_frame)
+        drum_ids: set[int] = set()  # filled once the controller config is known
+
+        def truth_at_drum_frame(frame: CanFrame) -> None:
+            # the trigger is read at the drum's controlword frames: truth exactly there
+            if frame.can_id in drum_ids and locked_ref:
+                locked_ref[0].record_now()
+
+        locked_ref: list[LockedPlant] = []
+        hub.add_tap(truth_at_drum_frame)
         # a placeholder config to learn the geometry before the plant is built
         config = controller_config_for(
             scenario,
@@ -305,6 +314,7 @@ async def run_scenario(
         plant = Plant(fmu_path, parameters=params, inputs=scenario.inputs)
         columns = truth_columns(len(scenario.plant.objects))
         locked = LockedPlant(plant, clock=clock, tick_s=TICK_S, record=columns)
+        locked_ref.append(locked)
         analog = [s.fmu_variable for s in SIGNALS]
 
         def feed_now() -> None:
@@ -312,9 +322,11 @@ async def run_scenario(
             gateway.feed(values={k: float(v) for k, v in values.items()}, at_s=clock.now_s())
 
         def before_request(now_s: float) -> None:
-            if locked.started:
-                locked.advance_to_now()
-            feed_now()
+            # a truth row at the instant of the request (the row's hook feeds the gateway)
+            if locked.started and locked.on_row is not None:
+                locked.record_now()
+            else:
+                feed_now()
 
         feed_now()
         server = Bl20ModbusServer(
@@ -332,6 +344,8 @@ async def run_scenario(
             can_port=hub.port,
             can_channel=hub.url.channel,
         )
+        drum = config.can.singulator_node_id
+        drum_ids.update({0x200 + drum, 0x600 + drum})
         config_path = out / "controller.yaml"
         config_path.write_text(yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False))
 
@@ -391,12 +405,14 @@ async def run_scenario(
                     f"{recorder.output_writes}); see {out / 'controller.log'}"
                 )
             show.show(plant_time_s=0.0, phase="waiting for the controller")
+            recorder.flush()
             await asyncio.sleep(0.01)
         recorder.event("controller_up")
         settle_until_s = clock.now_s() + scenario.settle_s
         while clock.now_s() < settle_until_s:
             feed_now()
             show.show(plant_time_s=0.0, phase="settling")
+            recorder.flush()
             await asyncio.sleep(0.01)
 
         locked.start()
@@ -404,8 +420,14 @@ async def run_scenario(
         write_run_json(out, run_info)
         recorder.event("origin", plant_time_s=0.0)
 
+        flush_every_s = 0.05
+        next_flush = [0.0]
+
         def on_row(row: dict[str, Value]) -> None:
             trace.append(row)
+            if float(row["plant_time_s"]) >= next_flush[0]:
+                recorder.flush()
+                next_flush[0] = float(row["plant_time_s"]) + flush_every_s
             gateway.feed(
                 values={n: float(row[n]) for n in analog},
                 at_s=float(row["rig_time_s"]) + run_info["origin_clock_s"],
