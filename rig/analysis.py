@@ -13,7 +13,6 @@ recorded interface traffic, against the plant truth.
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +22,7 @@ from controller.profile import LavColumn, ProfileSource, column_speeds_m_s, lav_
 from controller.station import StationReading, decode_image
 from controller.sysid import PlatformIdentification, damping_ratio_from_decrement, find_peaks
 from controller.velocity import backward_difference_velocity_m_s
-from rig.evaluate import RunData
+from rig.evaluate import RunData, pdo_int32
 
 
 def station_readings(data: RunData) -> list[tuple[float, StationReading]]:
@@ -48,18 +47,8 @@ def drive_velocity_actual(data: RunData, node_id: int) -> list[tuple[float, floa
     """(plant time, m/s) of the drive's velocity actual (0x606C, mm/s) as its TPDO
     carried it: TPDO1 after the statusword when the controller maps the PDOs itself
     (controller/drives.py), else the EDS default, TPDO2 ahead of the position."""
-    if data.config.can.configure_pdos:
-        cob_id, offset = 0x180 + node_id, 2
-    else:
-        cob_id, offset = 0x280 + node_id, 0
-    out = []
-    for f in data.can:
-        if f["id"] == cob_id:
-            raw = bytes.fromhex(f["data"])
-            if len(raw) >= offset + 4:
-                velocity_mm_s = struct.unpack_from("<i", raw, offset)[0]
-                out.append((data.t(f["clock_s"]), velocity_mm_s / 1000.0))
-    return out
+    samples = pdo_int32(data, mapped=(0x180 + node_id, 2), default=(0x280 + node_id, 0))
+    return [(t, velocity_mm_s / 1000.0) for t, velocity_mm_s in samples]
 
 
 def _latest(samples: list[tuple[float, float]], at_s: float, default: float) -> float:

@@ -170,13 +170,12 @@ def trigger_instants(data: RunData) -> list[float]:
     return out
 
 
-def target_velocities(data: RunData, node_id: int) -> list[tuple[float, int]]:
-    """(plant time, mm/s) commanded to a conveyor drive: RPDO1 after the controlword when
-    the controller maps the PDOs itself, else the EDS default RPDO2."""
-    if data.config.can.configure_pdos:
-        cob_id, offset = 0x200 + node_id, 2
-    else:
-        cob_id, offset = 0x300 + node_id, 0
+def pdo_int32(
+    data: RunData, *, mapped: tuple[int, int], default: tuple[int, int]
+) -> list[tuple[float, int]]:
+    """(plant time, value) of an INT32 carried in a PDO, as (COB-ID, byte offset): where
+    the controller maps the PDOs itself (controller/drives.py), else the EDS default."""
+    cob_id, offset = mapped if data.config.can.configure_pdos else default
     out = []
     for f in data.can:
         if f["id"] == cob_id:
@@ -184,6 +183,12 @@ def target_velocities(data: RunData, node_id: int) -> list[tuple[float, int]]:
             if len(raw) >= offset + 4:
                 out.append((data.t(f["clock_s"]), struct.unpack_from("<i", raw, offset)[0]))
     return out
+
+
+def target_velocities(data: RunData, node_id: int) -> list[tuple[float, int]]:
+    """(plant time, mm/s) commanded to a conveyor drive: RPDO1 after the controlword, or
+    the EDS default RPDO2."""
+    return pdo_int32(data, mapped=(0x200 + node_id, 2), default=(0x300 + node_id, 0))
 
 
 def conveyor_stop_instants(data: RunData) -> tuple[list[float], list[float]]:
