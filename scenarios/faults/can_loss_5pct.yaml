@@ -17,4 +17,10 @@ expect:
   - kind: all_presented
     count: 3
   - kind: no_false_slip_alarm
+  - kind: trigger_error
+    max_m: 0.025
+    why: >-
+      the documented degradation: a lost trigger frame is repeated with the next poll's
+      frame, up to 40 ms late, 20 mm at 0.5 m/s, on top of the 5 mm the trigger meets
+      without loss
   - kind: real_time
