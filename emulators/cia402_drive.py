@@ -446,6 +446,12 @@ class Cia402Drive:
         self._mode = config.mode
         self._target_velocity = 0  # 0x60FF, drive units
         self._target_position_input = 0  # 0x607A as last written
+        # A PDO is applied atomically on a real drive, but canopen writes its mapped
+        # objects one at a time in mapping order: with the controlword mapped before
+        # 0x607A, a frame that both raises bit 4 and carries a new target would latch
+        # the old one. The latch stays open for the rest of the frame (until the next
+        # tick) and a target written then replaces the one just accepted.
+        self._latch_open: tuple[float, bool] | None = None  # (base position, relative)
         self._target_position = 0.0  # the set-point being moved to, drive units
         self._demand_velocity = 0.0  # ramp output, drive units/s
         self._demand_position = 0.0  # PP trajectory position, drive units
@@ -682,6 +688,13 @@ class Cia402Drive:
             self._target_velocity = int(value)
         elif index == 0x607A:
             self._target_position_input = int(value)
+            if self._latch_open is not None:
+                base, relative = self._latch_open
+                self._target_position = (
+                    base + self._target_position_input
+                    if relative
+                    else float(self._target_position_input)
+                )
         elif index == 0x2100:
             self._on_fault_injection(int(value))
         elif 0x1400 <= index <= 0x1BFF:
@@ -724,6 +737,7 @@ class Cia402Drive:
         self._command_plant(now_s=now_s)
 
     def _accept_set_point(self, *, relative: bool) -> None:
+        self._latch_open = (self._target_position, relative)
         if relative:
             self._target_position += self._target_position_input
         else:
@@ -747,6 +761,7 @@ class Cia402Drive:
         now_s = self.clock.now_s()
         dt_s = 0.0 if self._last_tick_s is None else max(0.0, now_s - self._last_tick_s)
         self._last_tick_s = now_s
+        self._latch_open = None  # the frame that raised bit 4 has been applied whole
         if self._pdo_dirty:
             self._read_pdo_config()
         self.plant.advance_to(t_s=now_s)

@@ -52,7 +52,9 @@ DEFAULT_STATION = Path(__file__).resolve().parent.parent / "emulators" / "statio
 PLANT_X_ORIGIN_M = 1.0
 CONTROLLER_START_TIMEOUT_S = 30.0
 CONTROLLER_STOP_TIMEOUT_S = 5.0
-TICK_S = 0.001
+# The plant ticker: truth record and input-filter feed between events (2 ms: a quarter
+# of the 20 Hz filter's time constant; events get their own exact rows).
+TICK_S = 0.002
 
 
 class RunError(RigError):

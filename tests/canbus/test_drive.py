@@ -467,3 +467,23 @@ def test_rig_drive_contract() -> None:
     assert C1_DRIVE.axis.position_output == "c1_position_m"
     assert SINGULATOR_DRIVE.axis.position_output == "singulator_angle_rad"
     assert SINGULATOR_DRIVE.axis.speed_cmd_input == "singulator_speed_cmd_rad_s"
+
+
+def test_a_target_in_the_frame_that_raises_the_set_point_bit_is_the_one_taken(
+    bench: Bench,
+) -> None:
+    """A PDO applies atomically on a real drive; canopen writes its objects one by one,
+    controlword first when it is mapped first (the controller's RPDO1: 0x6040, 0x607A).
+    A frame that raises bit 4 and carries a new target must move to that target, not to
+    the one before (seen in the rig: a lost target-only frame left the drum parked)."""
+    bench.start_nodes()
+    bench.enable(3)
+    # bit 4 rising (absolute), then, before the drive's next tick, the target: the order
+    # in which canopen applies a frame mapping controlword before 0x607A
+    bench.controlword(3, 0x1F)
+    bench.notify(0x303, struct.pack("<i", 1571))
+    bench.controlword(3, 0x0F)
+    bench.run(1.0)
+    position_mrad = struct.unpack("<i", bench.sdo_read(3, 0x6064)[4:8])[0]
+    assert position_mrad == pytest.approx(1571, abs=10)  # POSITION_WINDOW
+    assert bench.sdo_read(3, 0x2001)[4:8] == struct.pack("<I", 1)
