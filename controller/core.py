@@ -419,10 +419,12 @@ class ControllerCore:
                 channel.reset()
                 continue
             leading_m, trailing_m = pair.leading_m, pair.trailing_m
-            if name == "lah1":
+            if name == "lah1" and self.config.slip.surface_reference is not SurfaceReference.LAH2:
                 # A singulated object (pushed, held at the drum) does not ride C1: its
                 # edges are not watched.  The leading edge is the downstream-most
-                # object's, the trailing edge the upstream-most's.
+                # object's, the trailing edge the upstream-most's.  (On a surface LAH2
+                # measures, such as Example 2's platform, nothing is singulated: an
+                # object swinging past E_D and back is still on its surface.)
                 if not self._lbb_rides_c1():
                     leading_m = None
                 if not self._last_rides_c1():
