@@ -32,19 +32,19 @@ expect:
     within_s: 0.2
     why: twenty polls at 10 ms; the slip lasts about 0.4 s
   - kind: profile_error
-    dc_c_max_m: 0.060
+    dc_c_max_m: 0.067
     dc_a_growth: 2.0
     dc_b_steady_m: 0.015
     why: >-
-      DC-C's error is the sensor chain's resolution as the controller sees it. The sum
-      of (5) telescopes to (3 E(k-1) - E(k-2)) / 2 at each of its ends, each edge
-      quantized to a 5 mm pitch (up to 10 mm per end); the front leaves LAH1 at about
-      1.95 s and the sum hands over to the trailing edge, so there are four ends: 40 mm
-      at worst. The measured edge lags the object by the chain's latency (20 Hz filter
-      8 ms, ADC conversion 4.5 ms, LAH scan 5 ms, poll phase: under 25 ms), which the sum
-      turns into latency x dv = 22.5 mm over the 0.9 m/s step... only partly, since the
-      controller-side latency is not compensated here: 60 mm bounds it (seen: 20-41 mm
-      over eight runs). DC-A must reach twice that and still grow. DC-B must hold, once
-      the slip has ended, the travel the slip lost (truth) within the encoder's TPDO
-      period (10 ms x 0.9 m/s = 9 mm) plus (4a)'s lag T dv / 2 = 4.5 mm: 15 mm.
+      DC-C's error is the sensor chain's resolution as the controller sees it, worst
+      case. The sum of (5) telescopes to (3 E(k-1) - E(k-2)) / 2 at each of its ends,
+      each edge quantized to a 5 mm pitch (up to 10 mm per end); the front leaves LAH1
+      at about 1.95 s and the sum hands over to the trailing edge, so there are four
+      ends: 40 mm. The measured edge lags the object by the chain's latency (20 Hz
+      filter 8 ms, ADC conversion 4.5 ms, LAH scan 5 ms, poll phase: under 25 ms), which
+      the sum turns into latency x dv = 22.5 mm over the 0.9 m/s step, and (4a) lags by
+      T dv / 2 = 4.5 mm at 10 ms: 67 mm (seen: 20-41 mm over eight runs). DC-A must
+      reach twice that and still grow. DC-B must hold, once the slip has ended, the
+      travel the slip lost (truth) within the encoder's TPDO period (10 ms x 0.9 m/s =
+      9 mm) plus (4a)'s lag: 15 mm.
   - kind: real_time
