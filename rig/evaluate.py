@@ -82,6 +82,8 @@ def load_run(out: Path) -> RunData:
             f"{out}: the run never started (see run.json: {run.get('reason', run.get('state'))})"
         )
     config = load_config(out / "controller.yaml")
+    if not (out / "trace.parquet").is_file() and not (out / "trace.arrows").is_file():
+        raise FileNotFoundError(f"{out}: no truth was recorded ({cut_short_reason(run)})")
     recovered = recover(out)
     trace = {
         name: recovered.table.column(name).to_numpy(zero_copy_only=False)
