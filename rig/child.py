@@ -1,8 +1,11 @@
 """Start a child program that dies with the rig: ``python -m rig.child -- PROGRAM ARGS``.
 
-On Linux it asks the kernel (prctl PR_SET_PDEATHSIG) to send the child SIGTERM when
+On Linux it asks the kernel (prctl PR_SET_PDEATHSIG) to send the child SIGKILL when
 the rig process dies, even by SIGKILL, then execs the program in its place: so a rig
-that is killed never leaves an orphan controller polling a gateway that is gone. Done
+that is killed never leaves an orphan controller polling a gateway that is gone.
+SIGKILL, not SIGTERM: the rig's normal stop already sends SIGTERM and waits; this is the
+path where the rig is gone, the bus and the gateway with it, and a clean shutdown of the
+controller would only wait out its timeouts against endpoints that no longer exist. Done
 in a separate exec rather than a ``preexec_fn``, which is unsafe in a process that runs
 threads (the CAN notifier threads).
 """
@@ -25,7 +28,7 @@ def main(argv: list[str]) -> int:
     parent = os.getppid()
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) != 0:
             print(f"rig.child: prctl failed: {os.strerror(ctypes.get_errno())}", file=sys.stderr)
             return 2
         if os.getppid() != parent:  # the rig died before the prctl took effect

@@ -4,11 +4,9 @@ subprocesses, and an autouse leak check (threads, sockets, child processes)."""
 from __future__ import annotations
 
 import asyncio
-import os
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Callable, Coroutine, Iterator
 from concurrent.futures import Future
 from pathlib import Path
@@ -19,59 +17,19 @@ import pytest
 from emulators.can_faults import BusFaults
 from emulators.can_hub import CanHub, HubConfig
 from emulators.drive_port import Clock, MonotonicClock
+from tests.leaks import no_leaks as leak_check
 
 REPO = Path(__file__).resolve().parents[2]
 T = TypeVar("T")
 
 
-def _socket_fds() -> set[str]:
-    fds = set()
-    for fd in os.listdir("/proc/self/fd"):
-        try:
-            target = os.readlink(f"/proc/self/fd/{fd}")
-        except OSError:
-            continue
-        if target.startswith("socket:"):
-            fds.add(target)
-    return fds
-
-
-def _children() -> set[int]:
-    me = os.getpid()
-    kids = set()
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as stat:
-                fields = stat.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == me and fields[0] != "Z":
-            kids.add(int(entry))
-    return kids
-
-
 @pytest.fixture(autouse=True)
 def no_leaks() -> Iterator[None]:
     """Fail a test that leaves a thread, a socket or a child process behind."""
-    threads_before = set(threading.enumerate())
-    sockets_before = _socket_fds()
-    children_before = _children()
-    yield
     # Library threads (python-can notifier, canopen) may take a moment to finish after
     # their stop(); 5 s is far above their 0.1-1 s polling cycles.
-    deadline = time.monotonic() + 5.0
-    while True:
-        threads = {t for t in set(threading.enumerate()) - threads_before if t.is_alive()}
-        sockets = _socket_fds() - sockets_before
-        children = _children() - children_before
-        if not (threads or sockets or children) or time.monotonic() > deadline:
-            break
-        time.sleep(0.05)
-    assert not threads, f"threads leaked: {sorted(t.name for t in threads)}"
-    assert not sockets, f"sockets leaked: {sorted(sockets)}"
-    assert not children, f"child processes leaked: {sorted(children)}"
+    with leak_check(grace_s=5.0):
+        yield
 
 
 class LoopThread:

@@ -173,7 +173,8 @@ def test_killed_rig_takes_the_controller_with_it(tmp_path: Path) -> None:
         if rig.poll() is None:
             rig.kill()
             rig.wait()
-    # PR_SET_PDEATHSIG (rig.child) ends the controller; 10 s covers its SIGTERM handling
+    # PR_SET_PDEATHSIG (rig.child) kills the controller with the rig; 10 s is for the
+    # kernel and a loaded machine to get there
     assert _gone(int(run["controller_pid"]), 10.0)
     trace = recover(out)
     assert not trace.complete  # no trace.parquet: the stream's batches are what is left
