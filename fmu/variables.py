@@ -198,6 +198,7 @@ VARIABLES: tuple[Var, ...] = (
     _r("obj{k}_speed_m_s", OUT, 0.0, "m/s", "Truth: object speed", per="object"),
     _b("obj{k}_slipping", OUT, False, "Truth: sliding on its surface", per="object"),
     _b("obj{k}_on_c2", OUT, False, "Truth: transferred onto C2", per="object"),
+    _b("obj{k}_held", OUT, False, "Truth: held against the drum at the C1 end", per="object"),
     # --- line arrays (Banner EZ-ARRAY LAH1/LAH2, MINI-ARRAY LAV)
     _i("{a}_beams", P, {"lah1": 120, "lah2": 120, "lav": 128}, "Number of beams N", per="array"),
     _r(

@@ -24,7 +24,6 @@ import numpy as np
 from controller.config import ControllerConfig, load_config
 from rig import metrics as m
 from rig.recorder import read_jsonl
-from rig.runner import PLANT_X_ORIGIN_M
 from rig.scenario import (
     AllPresented,
     CycleTime,
@@ -260,11 +259,9 @@ def true_slips(data: RunData, scenario: Scenario) -> list[tuple[int, m.Interval]
     """Slip intervals of each object in truth, while it is on C1 in front of the sensors
     and not held against the drum (there the belt slides under it by design)."""
     t = data.trace["plant_time_s"]
-    end_m = float(data.plant_parameters["c1_end_m"])
     out = []
     for k in range(1, len(scenario.plant.objects) + 1):
-        front = data.trace[f"obj{k}_front_m"]
-        held = front >= end_m - 1e-9
+        held = data.trace[f"obj{k}_held"].astype(bool)
         on_c2 = data.trace[f"obj{k}_on_c2"].astype(bool)
         flags = data.trace[f"obj{k}_slipping"].astype(bool) & ~held & ~on_c2
         for iv in m.runs(t, flags):
@@ -281,14 +278,19 @@ def compute(data: RunData, scenario: Scenario) -> dict[str, Any]:
     slips = true_slips(data, scenario)
     detections = m.slip_detections([iv for _, iv in slips], alarm, hold_s=hold_s)
     false = m.false_alarms([iv for _, iv in slips], alarm, hold_s=hold_s)
-    target_m = PLANT_X_ORIGIN_M + cfg.singulation.e_d_m
+    # E_D on the plant's x: the controller's LAH1 frame placed where the plant's LAH1 is
+    target_m = (
+        float(data.plant_parameters["lah1_x_m"])
+        - cfg.sensors.lah1.first_beam_m
+        + cfg.singulation.e_d_m
+    )
     triggers = trigger_instants(data)
     trigger_errors = []
     n_obj = len(scenario.plant.objects)
     for at_s in triggers:
         fronts = []
+        idx = min(int(np.searchsorted(t, at_s)), len(t) - 1)
         for k in range(1, n_obj + 1):
-            idx = min(int(np.searchsorted(t, at_s)), len(t) - 1)
             if not bool(data.trace[f"obj{k}_on_c2"][idx]):
                 fronts.append(m.interpolate(t, data.trace[f"obj{k}_front_m"], at_s))
         if fronts:

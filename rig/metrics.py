@@ -131,10 +131,6 @@ def first_at_or_after(instants: Sequence[float], at_s: float) -> float | None:
     return min(later) if later else None
 
 
-def percentile(values: Sequence[float], q: float) -> float | None:
-    return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else None
-
-
 def cycle_times(instants: Sequence[float]) -> list[float]:
     """Intervals between successive instants (e.g. presentations)."""
     s = sorted(instants)

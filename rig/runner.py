@@ -22,7 +22,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,13 +68,10 @@ class RunResult:
     reason: str
     origin_clock_s: float | None
     controller_exit_code: int | None
-    metrics: dict[str, Any] = field(default_factory=dict)
 
 
-def controller_config_for(
-    scenario: Scenario, *, gateway_port: int, can_host: str, can_port: int, can_channel: str
-) -> ControllerConfig:
-    """plant.yaml with the rig's endpoints and the scenario's explicit overrides.
+def scenario_controller_config(scenario: Scenario) -> ControllerConfig:
+    """plant.yaml with the scenario's explicit overrides (still the plant's endpoints).
 
     Raises RunError naming the field when an override is not a valid controller config.
     """
@@ -92,8 +89,20 @@ def controller_config_for(
                 f"scenario {scenario.name}: its controller overrides are not a "
                 f"valid controller config: {problems}"
             ) from exc
+    return base
+
+
+def with_rig_endpoints(
+    config: ControllerConfig,
+    *,
+    gateway_port: int,
+    can_host: str,
+    can_port: int,
+    can_channel: str,
+) -> ControllerConfig:
+    """The same config pointed at the rig: the gateway on 127.0.0.1, CAN on the hub."""
     return with_endpoints(
-        base,
+        config,
         gateway_host="127.0.0.1",
         gateway_port=gateway_port,
         can_interface="socketcand",
@@ -154,7 +163,13 @@ def truth_columns(n_objects: int) -> list[str]:
         *[s.fmu_variable for s in SIGNALS],
     ]
     for k in range(1, n_objects + 1):
-        names += [f"obj{k}_front_m", f"obj{k}_speed_m_s", f"obj{k}_slipping", f"obj{k}_on_c2"]
+        names += [
+            f"obj{k}_front_m",
+            f"obj{k}_speed_m_s",
+            f"obj{k}_slipping",
+            f"obj{k}_on_c2",
+            f"obj{k}_held",
+        ]
     return names
 
 
@@ -293,30 +308,23 @@ async def run_scenario(
         await hub.start()
         hub.add_tap(can_asc)
         hub.add_tap(recorder.can_frame)
-        drum_ids: set[int] = set()  # filled once the controller config is known
-
-        def truth_at_drum_frame(frame: CanFrame) -> None:
-            # the trigger is read at the drum's controlword frames: truth exactly there
-            if frame.can_id in drum_ids and locked_ref:
-                locked_ref[0].record_now()
-
-        locked_ref: list[LockedPlant] = []
-        hub.add_tap(truth_at_drum_frame)
-        # a placeholder config to learn the geometry before the plant is built
-        config = controller_config_for(
-            scenario,
-            gateway_port=1,
-            can_host=hub.url.host,
-            can_port=hub.port,
-            can_channel=hub.url.channel,
-        )
-        params = {**geometry_parameters(config), **plant_parameters(scenario)}
+        # the geometry follows the controller's config; its endpoints come once known
+        plant_config = scenario_controller_config(scenario)
+        params = {**geometry_parameters(plant_config), **plant_parameters(scenario)}
         # the plant as built: evaluation reads the geometry from here, not from defaults
         (out / "plant_parameters.json").write_text(json.dumps(params, indent=2, sort_keys=True))
         plant = Plant(fmu_path, parameters=params, inputs=scenario.inputs)
         columns = truth_columns(len(scenario.plant.objects))
         locked = LockedPlant(plant, clock=clock, tick_s=TICK_S, record=columns)
-        locked_ref.append(locked)
+        drum = plant_config.can.singulator_node_id
+        drum_ids = {0x200 + drum, 0x600 + drum}
+
+        def truth_at_drum_frame(frame: CanFrame) -> None:
+            # the trigger is read at the drum's controlword frames: truth exactly there
+            if frame.can_id in drum_ids:
+                locked.record_now()
+
+        hub.add_tap(truth_at_drum_frame)
         analog = [s.fmu_variable for s in SIGNALS]
 
         def feed_now() -> None:
@@ -339,15 +347,13 @@ async def run_scenario(
             recorder=recorder.modbus_event,
         )
         await server.start()
-        config = controller_config_for(
-            scenario,
+        config = with_rig_endpoints(
+            plant_config,
             gateway_port=server.port,
             can_host=hub.url.host,
             can_port=hub.port,
             can_channel=hub.url.channel,
         )
-        drum = config.can.singulator_node_id
-        drum_ids.update({0x200 + drum, 0x600 + drum})
         config_path = out / "controller.yaml"
         config_path.write_text(yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False))
 
@@ -376,14 +382,15 @@ async def run_scenario(
         )
         walks = walk_schedule(scenario)
 
+        argv = controller_command(config_path)
         proc = await asyncio.create_subprocess_exec(
-            *controller_command(config_path),
+            *argv,
             stdin=asyncio.subprocess.DEVNULL,
             stdout=controller_log,
             stderr=controller_log,
             start_new_session=True,
         )
-        recorder.event("controller_started", pid=proc.pid, argv=controller_command(config_path))
+        recorder.event("controller_started", pid=proc.pid, argv=argv)
         run_info.update(state="waiting_for_controller", controller_pid=proc.pid)
         write_run_json(out, run_info)
         show = _Progress(duration_s=scenario.duration_s, enabled=progress)
@@ -423,13 +430,14 @@ async def run_scenario(
         recorder.event("origin", plant_time_s=0.0)
 
         flush_every_s = 0.05
-        next_flush = [0.0]
+        next_flush_s = 0.0
 
         def on_row(row: dict[str, Value]) -> None:
+            nonlocal next_flush_s
             trace.append(row)
-            if float(row["plant_time_s"]) >= next_flush[0]:
+            if float(row["plant_time_s"]) >= next_flush_s:
                 recorder.flush()
-                next_flush[0] = float(row["plant_time_s"]) + flush_every_s
+                next_flush_s = float(row["plant_time_s"]) + flush_every_s
             gateway.feed(
                 values={n: float(row[n]) for n in analog},
                 at_s=float(row["rig_time_s"]) + run_info["origin_clock_s"],

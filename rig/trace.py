@@ -9,7 +9,7 @@ footer does not. :meth:`TraceRecorder.close` then writes ``trace.parquet`` from 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,7 +128,3 @@ def recover(folder: Path) -> Recovered:
     if parquet.is_file():
         return Recovered(table=pq.read_table(parquet), complete=True)
     return Recovered(table=read_stream(folder / "trace.arrows"), complete=False)
-
-
-def columns_of(table: pa.Table) -> Sequence[str]:
-    return list(table.column_names)

@@ -245,6 +245,7 @@ void model_write_outputs(ModelState *s) {
         s->r[R_OBJ_SPEED_M_S(k)] = used ? o->speed_m_s : 0.0;
         s->b[B_OBJ_SLIPPING(k)] = used && !o->sticking;
         s->b[B_OBJ_ON_C2(k)] = used && o->on_c2;
+        s->b[B_OBJ_HELD(k)] = used && o->held;
     }
     for (a = 0; a < PLANT_NUM_ARRAYS; ++a) {
         s->i[I_ARR_LEADING_BEAM(a)] = s->la[a].leading_beam;

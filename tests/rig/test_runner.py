@@ -100,7 +100,9 @@ def test_run_writes_every_file_and_leaves_nothing_running(tmp_path: Path) -> Non
     # the controller wrote its running lamp (do2) into the output image
     outputs = [json.loads(line) for line in (out / "outputs.jsonl").read_text().splitlines()]
     assert any(o["channel"] == 2 and o["value"] for o in outputs)
-    assert "can.asc" in (out / "report.html").read_text() or (out / "can.asc").stat().st_size
+    # the bus was recorded (the drives' TPDOs alone are hundreds of frames a second)
+    assert (out / "can.asc").stat().st_size > 10_000
+    assert "plot_motion.png" in (out / "report.html").read_text()
 
 
 def test_ports_are_released_after_a_run(tmp_path: Path) -> None:
