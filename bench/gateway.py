@@ -34,6 +34,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from rig.signals import SIGNALS as PLANT_SIGNALS  # noqa: E402
+
 TICK_S = 0.001
 REGISTERS = 16
 
@@ -48,14 +50,8 @@ def plant_signal() -> np.ndarray:
     return np.hstack([np.repeat(ma, 4, axis=1), np.repeat(v, 2, axis=1)])
 
 
-SIGNALS = (
-    "lah1_leading_mA",
-    "lah1_trailing_mA",
-    "lah2_leading_mA",
-    "lah2_trailing_mA",
-    "lav_leading_V",
-    "lav_trailing_V",
-)
+# the plant's six analog outputs, in station order (declared once in rig.signals)
+SIGNALS = tuple(s.fmu_variable for s in PLANT_SIGNALS)
 
 
 async def serve(kind: str) -> None:

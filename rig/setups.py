@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from fmu.variables import SHAPES
+from rig.signals import SIGNALS
 
 Value = float | int | bool
 
@@ -65,12 +66,7 @@ COMMON_OUTPUTS = (
     "c1_speed_m_s",
     "c1_position_m",
     "c1_accel_m_s2",
-    "lah1_leading_mA",
-    "lah1_trailing_mA",
-    "lah2_leading_mA",
-    "lah2_trailing_mA",
-    "lav_leading_V",
-    "lav_trailing_V",
+    *(s.fmu_variable for s in SIGNALS),
     "lah1_leading_beam",
     "lah1_trailing_beam",
     "lav_leading_beam",
