@@ -194,6 +194,7 @@ class _DriveState:
     nmt_not_operational: int = 0
     rebooted: bool = False
     last_tpdo_at_s: float | None = None
+    last_position_at_s: float | None = None
 
 
 def unwrap_int32(*, previous_raw: int | None, raw: int, accumulated: int) -> int:
@@ -286,6 +287,14 @@ class DriveBus:
 
         return on_tpdo
 
+    def _position_callback(self, state: _DriveState) -> Callable[[Any], None]:
+        def on_position(pdo_map: Any) -> None:
+            del pdo_map
+            with self._lock:
+                state.last_position_at_s = self._clock()
+
+        return on_position
+
     def _emcy_callback(self, state: _DriveState) -> Callable[[Any], None]:
         def on_emcy(entry: Any) -> None:
             with self._lock:
@@ -335,6 +344,8 @@ class DriveBus:
                 # Once per node: it subscribes the TPDOs and adds BaseNode402's callback.
                 node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
                 node.tpdo[1].add_callback(self._tpdo_callback(state))
+                if role is not DriveRole.SINGULATOR:
+                    node.tpdo[2].add_callback(self._position_callback(state))
                 state.state_machine_ready = True
             # BaseNode402 reads the state from the last TPDO: wait for a fresh one so it
             # does not start from a stale or all-zero ("not ready") statusword.
@@ -406,10 +417,11 @@ class DriveBus:
         drum.set_point_high = True
 
     def actuals(self, role: DriveRole, *, now_s: float) -> DriveActuals:
-        """Latest actual values of one drive from its TPDOs (SI units).
+        """Actual values of one drive at ``now_s`` from its latest TPDOs (SI units).
 
         The conveyor position is unwrapped across the INT32 limit (see
-        :func:`unwrap_int32`); call once per poll.
+        :func:`unwrap_int32`) and carried from the TPDO's arrival to ``now_s`` with the
+        velocity actual; call once per poll.
         """
         state = self._drives[role]
         values = state.node.tpdo_values
@@ -419,6 +431,7 @@ class DriveBus:
             emcy = list(state.emcy_active)
             rebooted, nmt_state = state.rebooted, state.nmt_state
             tpdo_at = state.last_tpdo_at_s
+            position_at = state.last_position_at_s
             # Two heartbeats in a row: one frame in flight across the NMT start must
             # not count.
             not_operational = state.nmt_not_operational >= NMT_BAD_HEARTBEATS
@@ -450,6 +463,13 @@ class DriveBus:
             state.last_position_raw = raw
             velocity = values.get(0x606C, 0) / 1000.0
             position = state.position_unwrapped / 1e6
+            if position_at is not None:
+                # TPDO2 is up to its event timer old (10 ms: 12 mm at 1.2 m/s), and its
+                # age varies from poll to poll.  Carry the position from its arrival to
+                # the instant asked for with the velocity actual, no further than the
+                # staleness limit (an older TPDO is a fault anyway).
+                age_s = min(max(now_s - position_at, 0.0), self._config.tpdo_timeout_s)
+                position += velocity * age_s
         return DriveActuals(
             velocity_m_s=velocity,
             position_m=position,

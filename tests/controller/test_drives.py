@@ -203,3 +203,26 @@ def test_a_lost_trigger_frame_is_repeated_by_the_next_poll(bench: Bench) -> None
         drum.deaf = False
     bench.bus.command_speeds(c1_speed_m_s=0.0, c2_speed_m_s=0.0)  # the next poll
     assert wait_for(lambda: drum.set_points == [1571])
+
+
+def test_position_is_carried_from_its_tpdo_to_the_instant_asked_for(bench: Bench) -> None:
+    bench.bus.start()
+    bench.bus.command_speeds(c1_speed_m_s=0.3, c2_speed_m_s=0.46)
+    assert wait_for(
+        lambda: bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).velocity_m_s == 0.3
+    )
+    drive = bench.drives[DriveRole.C1]
+    with drive.lock:
+        drive.tpdo_paused = True
+    time.sleep(0.05)  # the last TPDO in flight has arrived
+    now = time.monotonic()
+    at_now = bench.bus.actuals(DriveRole.C1, now_s=now).position_m
+    later = bench.bus.actuals(DriveRole.C1, now_s=now + 0.1).position_m
+    # the same TPDO carried 100 ms further at the 0.3 m/s velocity actual
+    assert later - at_now == pytest.approx(0.3 * 0.1, abs=1e-9)
+    # never further than the staleness limit (0.25 s) past the TPDO's arrival
+    far = bench.bus.actuals(DriveRole.C1, now_s=now + 10.0)
+    assert far.fault is not None
+    assert "stale" in far.fault
+    assert far.position_m - at_now <= 0.3 * 0.25 + 1e-9
+    assert far.position_m - at_now == pytest.approx(0.3 * (0.25 - 0.05), abs=0.3 * 0.05)
