@@ -175,6 +175,7 @@ def make(kind: str, period_s: float, threshold: float) -> PaperSlipDetector | Dr
     return DriftSlipDetector(
         threshold_m=threshold,
         reference_samples=REFERENCE_SAMPLES,
+        quantization_m=PITCH_M,  # the readings here are instantaneous: no hold spread
         smoothing_samples=SMOOTHING,
         jump_m=0.03,
     )
@@ -192,7 +193,7 @@ def main() -> int:
         f"{args.runs} evaluation runs per cell, seed {args.seed}"
     )
     print(
-        f"ours: drift detector, reference {REFERENCE_SAMPLES} polls, median {SMOOTHING}; "
+        f"ours: drift detector, reference band of {REFERENCE_SAMPLES} polls, median {SMOOTHING}; "
         "latency = mean over detected runs (detected/runs)"
     )
     header = (
@@ -269,7 +270,11 @@ def main() -> int:
                 ratio_txt, met = f"{ratio:6.2f}", ratio <= 0.5
             all_met &= met
             p_unit = "m/s"
-            floor = floor_latency_s(threshold_m=thresholds["ours"], peak_m_s=peak, period_s=period)
+            # ours counts drift beyond the readings' quantization interval: on average
+            # the slip must cover the threshold plus half a pitch
+            floor = floor_latency_s(
+                threshold_m=thresholds["ours"] + 0.5 * PITCH_M, peak_m_s=peak, period_s=period
+            )
             print(
                 f"{period * 1e3:6.0f} {peak:8.2f} | {thresholds['paper']:6.3f}{p_unit:>4} "
                 f"{p_mean * 1e3:7.0f} {len(p_lat):3d}/{args.runs:<2d} {p_fa:3d} | "
@@ -282,7 +287,7 @@ def main() -> int:
     )
     print(
         "floor = noise-free latency of our threshold: the slip's own displacement reaching it "
-        "plus half a poll; a detector with this threshold cannot systematically beat it"
+        "plus half a pitch (the mean quantization slack) plus half a poll"
     )
     print(f"goal: ours <= 0.5 x paper latency in every cell: {'MET' if all_met else 'NOT MET'}")
     print(f"wall time {time.monotonic() - started:.1f} s")

@@ -139,7 +139,10 @@ class LineArrayConfig(_Frozen):
     the signal at b = 0 and b = N; ``nothing_blocked_signal`` defaults to ``signal_lo``.
     ``latency_s`` is how old a reading is when the controller gets it (the array's scan,
     the module's input filter and conversion): positions are compared with the belt
-    position of that instant.
+    position of that instant.  ``latency_spread_s`` is by how much that age varies from
+    poll to poll (the array's scan period plus the module's conversion period: a
+    reading is held between updates); the slip detector widens an edge's quantization
+    by the belt's travel in that time.
     """
 
     beams: int = Field(ge=2, le=4096)
@@ -151,6 +154,7 @@ class LineArrayConfig(_Frozen):
     height_m: float = Field(default=0.0, ge=0.0)
     x_m: float = 0.0
     latency_s: float = Field(default=0.0, ge=0.0, le=0.5)
+    latency_spread_s: float = Field(default=0.0, ge=0.0, le=0.5)
 
     def scale(self) -> BeamScale:
         """The :class:`~controller.scaling.BeamScale` of this array."""
@@ -197,7 +201,7 @@ class SlipConfig(_Frozen):
 
     estimator: SlipEstimator = SlipEstimator.DRIFT
     v_m_m_s: PositiveS = 0.30
-    drift_threshold_m: PositiveS = 0.006
+    drift_threshold_m: PositiveS = 0.003
     drift_per_speed_s: float = Field(default=0.003, ge=0.0, le=0.1)
     reference_samples: int = Field(default=5, ge=1)
     smoothing_samples: int = Field(default=1, ge=1)

@@ -30,6 +30,7 @@ from typing import Any
 
 from controller.config import (
     ControllerConfig,
+    LineArrayConfig,
     SlipEstimator,
     SpeedLaw,
     SurfaceReference,
@@ -76,9 +77,13 @@ class PollInputs:
     """Inputs of one poll.
 
     Attributes:
-        now_s: the poll instant on the runtime's monotonic clock (s).
+        now_s: the poll instant on the runtime's monotonic clock (s): when the image
+            was sampled, to within ``image_uncertainty_s``; the drive actuals are given
+            at this instant.
         next_poll_at_s: the next poll's deadline (s): triggers before it are scheduled.
         image: the packed input image, ``None`` if the read failed.
+        image_uncertainty_s: half the read's round trip (s): the image was sampled
+            within this of ``now_s``.
         gateway_error: why there is no image.
         c1, c2, singulator: drive actual values (``None``: not available).
         consecutive_overruns: poll deadlines missed in a row.
@@ -87,6 +92,7 @@ class PollInputs:
     now_s: float
     next_poll_at_s: float
     image: Sequence[int] | None
+    image_uncertainty_s: float = 0.0
     gateway_error: str | None = None
     c1: DriveActuals | None = None
     c2: DriveActuals | None = None
@@ -119,7 +125,7 @@ class Commands:
 
 
 def _make_detector(
-    config: ControllerConfig, *, settle_s: float = 0.0
+    config: ControllerConfig, *, array: LineArrayConfig, settle_s: float = 0.0
 ) -> PaperSlipDetector | DriftSlipDetector:
     slip = config.slip
     if slip.estimator is SlipEstimator.PAPER:
@@ -129,6 +135,8 @@ def _make_detector(
     return DriftSlipDetector(
         threshold_m=slip.drift_threshold_m,
         reference_samples=slip.reference_samples,
+        quantization_m=array.pitch_m,
+        quantization_per_speed_s=array.latency_spread_s,
         smoothing_samples=slip.smoothing_samples,
         jump_m=slip.jump_m,
         settle_samples=max(1, math.ceil(settle_s / config.gateway.poll_period_s - 1e-9)),
@@ -151,6 +159,7 @@ class _SlipChannel:
         drive: DriveActuals,
         belt_position_m: float,
         same_object: bool,
+        timing_uncertainty_s: float,
     ) -> SlipEstimate:
         if isinstance(self.detector, PaperSlipDetector):
             return self.detector.update(
@@ -166,6 +175,7 @@ class _SlipChannel:
             belt_position_m=belt_position_m,
             belt_speed_m_s=drive.velocity_m_s,
             same_object=same_object,
+            timing_uncertainty_s=timing_uncertainty_s,
         )
 
     def reset(self) -> None:
@@ -205,9 +215,12 @@ class ControllerCore:
             auto_recover=cfg.safety.auto_recover,
         )
         self._slip = {
-            "lah1": _SlipChannel(name="lah1", detector=_make_detector(cfg)),
+            "lah1": _SlipChannel(name="lah1", detector=_make_detector(cfg, array=cfg.sensors.lah1)),
             "lah2": _SlipChannel(
-                name="lah2", detector=_make_detector(cfg, settle_s=cfg.slip.lah2_settle_s)
+                name="lah2",
+                detector=_make_detector(
+                    cfg, array=cfg.sensors.lah2, settle_s=cfg.slip.lah2_settle_s
+                ),
             ),
         }
         self._stuck = {
@@ -436,6 +449,7 @@ class ControllerCore:
                 drive=drive,
                 belt_position_m=self._belt_at_measurement_m(drive, latency_s),
                 same_object=name == "lah1" and len(self._queue.objects) == 1,
+                timing_uncertainty_s=inputs.image_uncertainty_s,
             )
             if estimate.slipping:
                 if channel.alarm_until_s is None:

@@ -246,6 +246,7 @@ class ControllerRuntime:
         image: list[int] | None = None
         gateway_error: str | None = None
         reachable = True
+        requested_at_s = now_s
         try:
             image = self.gateway.read_inputs(now_s=now_s)
         except GatewayUnavailableError as exc:
@@ -254,12 +255,18 @@ class ControllerRuntime:
         except GatewayError as exc:
             gateway_error = str(exc)
             self._log_gateway_error(now_s=now_s, error=gateway_error)
+        answered_at_s = self.clock.now()
+        # The gateway sampled its image somewhere between the request and the answer:
+        # the poll's instant is the middle, and the drives' actual values are carried to
+        # it, so edges and belt positions are compared at one instant.
+        now_s = 0.5 * (requested_at_s + answered_at_s)
         actuals = self._actuals(now_s)
         commands = self.core.step(
             PollInputs(
                 now_s=now_s,
                 next_poll_at_s=next_poll_at_s,
                 image=image,
+                image_uncertainty_s=0.5 * (answered_at_s - requested_at_s),
                 gateway_error=gateway_error,
                 c1=actuals[DriveRole.C1],
                 c2=actuals[DriveRole.C2],

@@ -131,27 +131,75 @@ class PaperSlipDetector:
         )
 
 
+@dataclass(frozen=True, kw_only=True)
+class ReferenceBand:
+    """The offsets ``edge - belt`` consistent with every reference sample (metres).
+
+    An edge reading quantized to ``q`` (one beam pitch, plus the travel while the
+    reading is held between the array's scans and the module's conversions) puts the
+    true offset within ``q / 2`` of the sample; the offset of an object that does not
+    slip lies in the intersection of those intervals, which narrows as the belt carries
+    the edge across the beam grid.  When the samples spread wider than that (jitter,
+    noise) there is no intersection and the band is their midrange alone.
+    """
+
+    low_m: float
+    high_m: float
+
+    @classmethod
+    def of(cls, samples: list[tuple[float, float]]) -> ReferenceBand:
+        """Band of ``(offset_m, quantization_m)`` samples."""
+        low = max(m - 0.5 * q for m, q in samples)
+        high = min(m + 0.5 * q for m, q in samples)
+        if low > high:
+            offsets = [m for m, _ in samples]
+            low = high = 0.5 * (max(offsets) + min(offsets))
+        return cls(low_m=low, high_m=high)
+
+    @property
+    def centre_m(self) -> float:
+        return 0.5 * (self.low_m + self.high_m)
+
+    def excess_m(self, offset_m: float, *, quantization_m: float) -> float:
+        """Signed gap between a sample's interval (``offset_m +- q / 2``) and the band:
+        how far the object must have moved; 0 when they overlap."""
+        half = 0.5 * quantization_m
+        if offset_m - half > self.high_m:
+            return offset_m - half - self.high_m
+        if offset_m + half < self.low_m:
+            return offset_m + half - self.low_m
+        return 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Drift:
+    excess_m: float  # outside the reference band: the alarm statistic
+    raw_m: float  # from the band's centre: the speed estimate
+
+
 @dataclass(kw_only=True)
 class _EdgeDrift:
-    """Offset ``edge - belt`` of one edge signal against its reference (metres)."""
+    """Offset ``edge - belt`` of one edge signal against its reference band (metres)."""
 
     reference_samples: int
     settle_samples: int = 0
     suspect_step_m: float = 0.015
     _skipped: int = 0
-    _offsets: list[float] = field(default_factory=list)
-    _reference_m: float | None = None
+    _samples: list[tuple[float, float]] = field(default_factory=list)
+    _reference: ReferenceBand | None = None
     _last_offset_m: float | None = None
     _pending_m: float | None = None
 
     def reset(self) -> None:
-        self._offsets.clear()
-        self._reference_m = None
+        self._samples.clear()
+        self._reference = None
         self._last_offset_m = None
         self._pending_m = None
         self._skipped = 0
 
-    def update(self, *, offset_m: float | None, allowed_step_m: float) -> float | None:
+    def update(
+        self, *, offset_m: float | None, allowed_step_m: float, quantization_m: float
+    ) -> _Drift | None:
         if offset_m is None:
             self.reset()
             return None
@@ -178,12 +226,15 @@ class _EdgeDrift:
         if self._skipped < self.settle_samples:
             self._skipped += 1  # the object may still be settling on this belt
             return None
-        if self._reference_m is None:
-            self._offsets.append(offset_m)
-            if len(self._offsets) >= self.reference_samples:
-                self._reference_m = sum(self._offsets) / len(self._offsets)
+        if self._reference is None:
+            self._samples.append((offset_m, quantization_m))
+            if len(self._samples) >= self.reference_samples:
+                self._reference = ReferenceBand.of(self._samples)
             return None
-        return offset_m - self._reference_m
+        return _Drift(
+            excess_m=self._reference.excess_m(offset_m, quantization_m=quantization_m),
+            raw_m=offset_m - self._reference.centre_m,
+        )
 
 
 @dataclass(kw_only=True)
@@ -192,7 +243,15 @@ class DriftSlipDetector:
 
     Attributes:
         threshold_m: alarm when the fused drift magnitude exceeds this (m).
-        reference_samples: polls averaged to fix each edge's reference offset.
+        reference_samples: polls that fix each edge's reference band.
+        quantization_m: the edge readings' quantization (the array's beam pitch, m).
+            Each sample bounds the true offset to within half of the quantization; the
+            drift is the gap between a sample's interval and the band that all the
+            reference samples allow, so quantization alone makes no drift (0: point
+            samples, the reference is their midrange).
+        quantization_per_speed_s: the quantization grows by this times the belt speed
+            (s): a reading is held between the array's scans and the input module's
+            conversions, and the belt moves on meanwhile.
         jump_m: an offset step larger than the belt's own step plus this, between two
             polls, means the edge signal now belongs to another object: re-reference that
             edge (m).  The belt's step is allowed because an object held still (stuck,
@@ -213,6 +272,8 @@ class DriftSlipDetector:
 
     threshold_m: float
     reference_samples: int = 3
+    quantization_m: float = 0.0
+    quantization_per_speed_s: float = 0.0
     jump_m: float = 0.03
     smoothing_samples: int = 1
     slope_samples: int = 5
@@ -230,11 +291,11 @@ class DriftSlipDetector:
             raise ControllerError(f"drift threshold must be > 0 m, got {self.threshold_m}")
         if self.reference_samples < 1 or self.smoothing_samples < 1 or self.slope_samples < 2:
             raise ControllerError("sample counts must be >= 1 (slope window >= 2)")
-        self._lead = _EdgeDrift(
-            reference_samples=self.reference_samples, settle_samples=self.settle_samples
-        )
-        self._trail = _EdgeDrift(
-            reference_samples=self.reference_samples, settle_samples=self.settle_samples
+        if self.quantization_m < 0.0 or self.quantization_per_speed_s < 0.0:
+            raise ControllerError("quantization (m and s per m/s) must be >= 0")
+        self._lead, self._trail = (
+            _EdgeDrift(reference_samples=self.reference_samples, settle_samples=self.settle_samples)
+            for _ in range(2)
         )
         self._fused = deque(maxlen=self.smoothing_samples)
         self._track = deque(maxlen=self.slope_samples)
@@ -259,25 +320,33 @@ class DriftSlipDetector:
         belt_position_m: float,
         belt_speed_m_s: float,
         same_object: bool = False,
+        timing_uncertainty_s: float = 0.0,
     ) -> SlipEstimate:
         """Feed one poll (edges in m on the LAH, belt position in m, belt speed in m/s).
 
         ``same_object``: the leading and the trailing edge belong to one object (it is
         the only one in view); its two drifts must then agree.
+        ``timing_uncertainty_s``: the readings were taken within this of ``now_s`` (half
+        a slow read's round trip); the belt's travel in it widens their quantization.
         """
         belt_step = 0.0 if self._last_belt_m is None else abs(belt_position_m - self._last_belt_m)
         self._last_belt_m = belt_position_m
         allowed = belt_step + self.jump_m
+        quantization = self.quantization_m + (
+            self.quantization_per_speed_s + 2.0 * timing_uncertainty_s
+        ) * abs(belt_speed_m_s)
         drifts = [
             d
             for d in (
                 self._lead.update(
                     offset_m=None if leading_m is None else leading_m - belt_position_m,
                     allowed_step_m=allowed,
+                    quantization_m=quantization,
                 ),
                 self._trail.update(
                     offset_m=None if trailing_m is None else trailing_m - belt_position_m,
                     allowed_step_m=allowed,
+                    quantization_m=quantization,
                 ),
             )
             if d is not None
@@ -292,17 +361,18 @@ class DriftSlipDetector:
             return SlipEstimate(
                 at_s=now_s, object_speed_m_s=self.last_speed_m_s, statistic=None, slipping=False
             )
+        excess = [d.excess_m for d in drifts]
         if same_object and len(drifts) == 2:
             # Both edges of one rigid object: a slip moves both.  Take the smaller drift
             # when they agree in sign and none when they disagree (one edge alone moving
             # is a stretch of a live object, or a false edge such as a stuck beam).
-            lead_d, trail_d = drifts
+            lead_d, trail_d = excess
             fused = min(lead_d, trail_d, key=abs) if (lead_d > 0) == (trail_d > 0) else 0.0
         else:
-            fused = sum(drifts) / len(drifts)
+            fused = sum(excess) / len(excess)
         self._fused.append(fused)
         drift_m = statistics.median(self._fused)
-        self._track.append((now_s, drift_m))
+        self._track.append((now_s, sum(d.raw_m for d in drifts) / len(drifts)))
         speed = None
         if len(self._track) >= 2:
             speed = belt_speed_m_s + _slope(self._track)

@@ -42,16 +42,18 @@ sensors:
   # = 8.0 ms + half the conversion period (4.5 ms) + half the array's scan period (LAH
   # 5 ms, LAV 7 ms). In the rig a fit of the read LAH1 edge against the truth gives zero
   # mean error at 12.5 ms. Measure it on the line (docs/controller.md).
-  lah1: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.05, latency_s: 0.013}
-  lah2: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.01, latency_s: 0.013}
-  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1, latency_s: 0.014}
+  # latency_spread_s: how much that age varies, the array's scan period (LAH 5 ms) plus
+  # the module's conversion period (4.5 ms): readings are held between updates.
+  lah1: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.05, latency_s: 0.013, latency_spread_s: 0.0095}
+  lah2: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.01, latency_s: 0.013, latency_spread_s: 0.0095}
+  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1, latency_s: 0.014, latency_spread_s: 0.0115}
   beta: 2                        # a one-beam extent is noise (a feather, dust, a stuck beam)
   stuck_beam_s: 0.3              # a motionless one-beam reading this long: the beam is stuck
 
 slip:
   estimator: drift
   v_m_m_s: 0.30
-  drift_threshold_m: 0.006      # bench/slip.py: zero false alarms at 4.9 mm (40 ms polls)
+  drift_threshold_m: 0.003      # beyond what quantization and the hold spread allow (bench/slip.py: 1.9 mm at 40 ms)
   drift_per_speed_s: 0.003      # + 3 ms x belt speed: the latency compensation's uncertainty
   reference_samples: 5
   smoothing_samples: 1

@@ -16,6 +16,7 @@ import canopen
 import pytest
 
 from controller.config import ControllerConfig, with_endpoints
+from controller.core import DriveActuals
 from controller.drives import DriveBus, DriveRole
 from controller.eventlog import EventLog
 from controller.modbus_io import GatewayClient
@@ -256,3 +257,75 @@ def test_clean_shutdown_zeroes_outputs_and_speeds(make_rig: Callable[..., Rig]) 
     assert rig.server.writes[-1] == 0
     assert wait_for(lambda: rig.drives[DriveRole.C1].target == 0)
     assert rig.has_event("controller_stopped")
+
+
+class _SlowGateway:
+    """A gateway whose read takes ``read_s`` on the manual clock; all words 0."""
+
+    def __init__(self, clock: ManualClock, *, read_s: float, words: int) -> None:
+        self.clock, self.read_s, self.words = clock, read_s, words
+
+    def read_inputs(self, *, now_s: float) -> list[int]:
+        del now_s
+        self.clock.t += self.read_s
+        return [0] * self.words
+
+    def write_outputs(self, *, now_s: float, word: int) -> None:
+        del now_s, word
+
+    def send_outputs_unconfirmed(self, *, now_s: float, word: int) -> None:
+        del now_s, word
+
+    def close(self) -> None:
+        pass
+
+
+class _RecordingDrives:
+    """Drives that are always healthy and record the instants they are asked about."""
+
+    def __init__(self) -> None:
+        self.asked_at_s: list[float] = []
+
+    def start(self) -> None:
+        pass
+
+    def command_speeds(self, *, c1_speed_m_s: float, c2_speed_m_s: float) -> None:
+        del c1_speed_m_s, c2_speed_m_s
+
+    def trigger(self) -> None:
+        pass
+
+    def actuals(self, role: DriveRole, *, now_s: float) -> DriveActuals:
+        del role
+        self.asked_at_s.append(now_s)
+        return DriveActuals(velocity_m_s=0.3, position_m=0.3 * now_s)
+
+    def reset_faults(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def test_the_poll_instant_is_the_middle_of_the_read_and_the_drives_are_asked_at_it(
+    tmp_path: Path,
+) -> None:
+    cfg = plant_config()
+    clock = ManualClock()
+    clock.t = 100.0
+    drives = _RecordingDrives()
+    log = EventLog(path=tmp_path / "log.jsonl")
+    runtime = ControllerRuntime(
+        config=cfg,
+        clock=clock,
+        gateway=_SlowGateway(clock, read_s=0.012, words=cfg.station.input_words()),
+        drives=drives,
+        log=log,
+    )
+    try:
+        runtime.poll(100.0, 100.04)
+        # requested at 100.000 s, answered at 100.012 s: the image is of 100.006 s +- 6 ms
+        assert drives.asked_at_s == pytest.approx([100.006] * 3)
+    finally:
+        runtime.shutdown()
+        log.close()

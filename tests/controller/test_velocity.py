@@ -12,6 +12,7 @@ from controller.errors import ControllerError
 from controller.velocity import (
     DriftSlipDetector,
     PaperSlipDetector,
+    ReferenceBand,
     backward_difference_velocity_m_s,
     is_slipping,
 )
@@ -261,3 +262,104 @@ def test_same_object_needs_both_edges_to_drift() -> None:
 
     assert not run(True)
     assert run(False)
+
+
+def test_reference_band_by_hand() -> None:
+    # offsets 0 and 3 mm, each +-2.5 mm: the true offset lies in [0.5, 2.5] mm
+    band = ReferenceBand.of([(0.0, 0.005), (0.003, 0.005)])
+    assert (band.low_m, band.high_m) == pytest.approx((0.0005, 0.0025))
+    assert band.centre_m == pytest.approx(0.0015)
+    # a reading at 6 mm (+-2.5 mm) overlaps the band at 3.5 mm: 1 mm beyond it
+    assert band.excess_m(0.006, quantization_m=0.005) == pytest.approx(0.001)
+    assert band.excess_m(-0.004, quantization_m=0.005) == pytest.approx(-0.002)
+    assert band.excess_m(0.004, quantization_m=0.005) == 0.0
+    # readings 8 mm apart cannot both be within 2.5 mm: the band is their midrange
+    wide = ReferenceBand.of([(0.0, 0.005), (0.008, 0.005)])
+    assert (wide.low_m, wide.high_m) == pytest.approx((0.004, 0.004))
+
+
+@given(
+    st.floats(0.05, 2.0),
+    st.floats(0.0, 0.2),
+    st.floats(0.0, 0.04),
+    st.sampled_from([0.01, 0.02, 0.04]),
+)
+def test_quantization_alone_makes_no_drift(
+    speed: float, offset: float, phase_s: float, period: float
+) -> None:
+    # An object riding the belt, read through a 5 mm beam grid at any speed and phase:
+    # every reading is consistent with the reference band, so the statistic stays 0
+    # (the mean of the first readings as a reference would read up to a pitch here).
+    det = DriftSlipDetector(threshold_m=0.001, reference_samples=5, quantization_m=PITCH)
+    for k in range(40):
+        belt = speed * (phase_s + k * period)
+        out = det.update(
+            now_s=k * period,
+            leading_m=quantize(offset + belt),
+            trailing_m=None,
+            belt_position_m=belt,
+            belt_speed_m_s=speed,
+        )
+        # (an edge exactly on a beam boundary may read either beam: 1e-9 m of rounding)
+        assert (out.statistic or 0.0) < 1e-9
+        assert not out.slipping
+
+
+def test_a_held_reading_needs_the_hold_in_the_quantization() -> None:
+    # The array updates its output every 5 ms; polled at random instants in between,
+    # a reading is up to 5 mm (at 1 m/s) older than the poll on top of its pitch.
+    import random
+
+    rng = random.Random(7)
+    speed, scan = 1.0, 0.005
+
+    def worst(per_speed_s: float) -> float:
+        det = DriftSlipDetector(
+            threshold_m=1.0,
+            reference_samples=5,
+            quantization_m=PITCH,
+            quantization_per_speed_s=per_speed_s,
+        )
+        statistic = 0.0
+        for k in range(200):
+            now = k * T + rng.uniform(0.0, scan)  # polls drift against the scans
+            held_at = math.floor(now / scan) * scan  # the array's last scan
+            out = det.update(
+                now_s=now,
+                leading_m=quantize(0.1 + speed * held_at),
+                trailing_m=None,
+                belt_position_m=speed * now,
+                belt_speed_m_s=speed,
+            )
+            statistic = max(statistic, out.statistic or 0.0)
+        return statistic
+
+    assert worst(scan) == 0.0
+    assert worst(0.0) > 0.001  # the hold alone reads as millimetres of drift
+
+
+def test_a_slow_read_widens_the_quantization_by_the_travel_in_its_uncertainty() -> None:
+    # Readings 4 mm off in one poll (a read answered late: the image was taken up to
+    # 4 ms from the poll instant at 1 m/s): alarmed unless that uncertainty is declared.
+    def statistic(uncertainty_s: float) -> float:
+        det = DriftSlipDetector(
+            threshold_m=1.0, reference_samples=3, quantization_m=PITCH, settle_samples=0
+        )
+        out = None
+        # the reference readings -2.5, +2.5 and 0 mm pin the band to the single offset 0
+        for k, off_m in enumerate((-PITCH / 2, PITCH / 2, 0.0, 0.0, 0.0, 0.0045)):
+            belt = 1.0 * k * T
+            out = det.update(
+                now_s=k * T,
+                leading_m=0.1 + belt + off_m,
+                trailing_m=None,
+                belt_position_m=belt,
+                belt_speed_m_s=1.0,
+                timing_uncertainty_s=uncertainty_s if k == 5 else 0.0,
+            )
+        assert out is not None
+        assert out.statistic is not None
+        return out.statistic
+
+    assert statistic(0.0) == pytest.approx(0.0045 - PITCH / 2)
+    assert statistic(0.004) == 0.0  # 2.5 mm + 4 mm of travel each side
