@@ -102,7 +102,7 @@ def test_slip_raises_do0_and_clears_after_the_hold() -> None:
     assert alarm, "slip not detected"
     assert all(now >= 0.4 for now in alarm)
     # The drift must pass the threshold (3 mm + 3 ms x 0.3 m/s) beyond the reading's
-    # quantization interval (5 mm + 0.3 m/s x 9.5 ms), at 0.1 m/s: at most 0.118 s + a poll
+    # quantization interval (5 mm + 0.3 m/s x 5 ms), at 0.1 m/s: at most 0.104 s + a poll
     slip_cfg, lah1 = core.config.slip, core.config.sensors.lah1
     worst_m = (
         slip_cfg.drift_threshold_m
@@ -110,7 +110,7 @@ def test_slip_raises_do0_and_clears_after_the_hold() -> None:
         + lah1.pitch_m
         + lah1.latency_spread_s * 0.3
     )
-    assert worst_m == pytest.approx(0.01175)
+    assert worst_m == pytest.approx(0.0104)
     assert alarm[0] - 0.4 <= worst_m / 0.1 + T
     assert any(e["event"] == "slip_alarm_set" for _, c in results for e in c.events)
 
