@@ -280,6 +280,8 @@ class CanConfig(_Frozen):
     enable_timeout_s: PositiveS = 2.0
     safe_stop_decel_m_s2: PositiveS = 4.0
     profile_accel_m_s2: PositiveS = 4.0
+    trigger_ack_timeout_s: PositiveS = 0.004
+    trigger_repeats: int = Field(default=2, ge=0, le=10)
 
     @model_validator(mode="after")
     def _distinct_ids(self) -> Self:

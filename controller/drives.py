@@ -404,11 +404,28 @@ class DriveBus:
     def trigger(self) -> None:
         """One finger pitch: target position += pitch with a rising new-set-point bit."""
         drum = self._drives[DriveRole.SINGULATOR]
-        rpdo = drum.node.rpdo[1]
-        # Two frames: the new target with bit 4 low, then bit 4 rising.  A drive may
-        # apply a PDO's objects in mapping order (the rig's emulator does), so the edge
-        # must not arrive in the same frame as the target it refers to.
         drum.target += self._pitch
+        self._send_set_point(drum)
+
+    def repeat_trigger(self) -> None:
+        """Send the last set-point again (same absolute target, bit 4 low then high).
+
+        For a trigger the drive has not acknowledged: its frame may be lost.  If the
+        drive had taken it after all, the repeat asks for the position it is already
+        moving to, which changes nothing.
+        """
+        self._send_set_point(self._drives[DriveRole.SINGULATOR])
+
+    def trigger_acknowledged(self) -> bool:
+        """The drum's statusword (TPDO1) shows the set-point acknowledged (bit 12)."""
+        drum = self._drives[DriveRole.SINGULATOR]
+        return bool(int(drum.node.tpdo_values.get(0x6041, 0)) & SW_SET_POINT_ACK)
+
+    def _send_set_point(self, drum: _DriveState) -> None:
+        rpdo = drum.node.rpdo[1]
+        # Two frames: the target with bit 4 low, then bit 4 rising.  A drive may apply
+        # a PDO's objects in mapping order (the rig's emulator does), so the edge must
+        # not arrive in the same frame as the target it refers to.
         rpdo["Target position"].raw = drum.target
         rpdo["Controlword"].raw = CW_ENABLE_OPERATION
         self._transmit(drum)

@@ -41,6 +41,9 @@ IMMEDIATE_TRIGGER_S = 0.003
 """A trigger due within this of the poll (the time the poll's other I/O may take) is sent
 at its instant before that I/O (s)."""
 
+ACK_POLL_S = 0.0005
+"""How often the runtime looks for the drum's set-point acknowledge after a trigger (s)."""
+
 
 class Clock(Protocol):
     """Monotonic time source (s) with an interruptible sleep."""
@@ -165,6 +168,14 @@ class DrivesPort(Protocol):
 
     def trigger(self) -> None:
         """Send one singulator set-point."""
+        ...
+
+    def repeat_trigger(self) -> None:
+        """Send the last singulator set-point again."""
+        ...
+
+    def trigger_acknowledged(self) -> bool:
+        """The singulator has acknowledged the last set-point."""
         ...
 
     def actuals(self, role: DriveRole, *, now_s: float) -> DriveActuals:
@@ -347,6 +358,44 @@ class ControllerRuntime:
                 "late_s": sent_at - planned_at_s,
             }
         )
+        self._await_trigger_ack(sent_at_s=sent_at)
+
+    def _await_trigger_ack(self, *, sent_at_s: float) -> None:
+        """Repeat an unacknowledged trigger after ``can.trigger_ack_timeout_s``.
+
+        A CAN frame is not confirmed; the drive's set-point acknowledge (statusword bit
+        12, in TPDO1 on change) is.  Without it the frame is taken as lost and sent
+        again, up to ``can.trigger_repeats`` times; then the next poll's drum frame
+        still carries bit 4 (see :meth:`DriveBus.command_speeds`).
+        """
+        cfg = self.config.can
+        attempt_at_s = sent_at_s
+        for repeat in range(1, cfg.trigger_repeats + 1):
+            deadline = attempt_at_s + cfg.trigger_ack_timeout_s
+            while not self.drives.trigger_acknowledged():
+                now = self.clock.now()
+                if now >= deadline:
+                    break
+                if not self.clock.sleep_until(min(deadline, now + ACK_POLL_S), self.stop):
+                    return
+            else:
+                return
+            try:
+                self.drives.repeat_trigger()
+            except DriveError as exc:
+                self.log.write(
+                    {"event": "drive_error", "at_s": self.clock.now(), "error": str(exc)}
+                )
+                return
+            attempt_at_s = self.clock.now()
+            self.log.write(
+                {
+                    "event": "trigger_repeated",
+                    "at_s": attempt_at_s,
+                    "repeat": repeat,
+                    "after_s": attempt_at_s - sent_at_s,
+                }
+            )
 
     def run(self, *, max_cycles: int | None = None) -> LoopStats:
         """Run the loop until :attr:`stop` is set; then shut down safely."""

@@ -143,30 +143,42 @@ def output_bit(data: RunData, bit: int | None) -> list[tuple[float, bool]]:
     ]
 
 
-def controlwords(data: RunData, node_id: int) -> list[tuple[float, int]]:
-    """(plant time, controlword) sent to ``node_id``: RPDO1 and SDO writes of 0x6040."""
-    out = []
+def trigger_instants(data: RunData) -> list[float]:
+    """Instants of the new-set-point bit rising in the drum's controlword with a target
+    other than the last trigger's.
+
+    The controller repeats a set-point the drum has not acknowledged (its frame may be
+    lost) with the same absolute target; a repeat whose original did arrive is not a
+    second trigger.  The target rides in RPDO1 after the controlword where the
+    controller maps the PDOs itself, else in the EDS default RPDO2.
+    """
+    node_id = data.config.can.singulator_node_id
+    mapped = data.config.can.configure_pdos
+    out: list[float] = []
+    previous = 0
+    target: int | None = None
+    triggered_target: object = object()  # no trigger yet: any target is new
     for f in data.can:
         raw = bytes.fromhex(f["data"])
         if f["id"] == 0x200 + node_id and len(raw) >= 2:
-            out.append((data.t(f["clock_s"]), struct.unpack_from("<H", raw)[0]))
+            word = struct.unpack_from("<H", raw)[0]
+            if mapped and len(raw) >= 6:
+                target = struct.unpack_from("<i", raw, 2)[0]
+        elif f["id"] == 0x300 + node_id and not mapped and len(raw) >= 4:
+            target = struct.unpack_from("<i", raw)[0]
+            continue
         elif (
             f["id"] == 0x600 + node_id
             and len(raw) == 8
             and raw[0] in (0x2B, 0x23)
             and raw[1:4] == b"\x40\x60\x00"
         ):
-            out.append((data.t(f["clock_s"]), struct.unpack_from("<H", raw, 4)[0]))
-    return out
-
-
-def trigger_instants(data: RunData) -> list[float]:
-    """Instants of the new-set-point bit rising in the drum's controlword."""
-    out = []
-    previous = 0
-    for at_s, word in controlwords(data, data.config.can.singulator_node_id):
-        if word & NEW_SET_POINT and not previous & NEW_SET_POINT:
-            out.append(at_s)
+            word = struct.unpack_from("<H", raw, 4)[0]
+        else:
+            continue
+        if word & NEW_SET_POINT and not previous & NEW_SET_POINT and target != triggered_target:
+            out.append(data.t(f["clock_s"]))
+            triggered_target = target
         previous = word
     return out
 

@@ -138,6 +138,21 @@ def test_sdo_aborts_reach_the_master(
     assert unknown.value.code == 0x06020000
 
 
+def _heartbeat_stops(node: BaseNode402) -> bool:
+    """A 0.5 s window (5 heartbeat periods) without a heartbeat comes within three.
+
+    The first window may still catch a heartbeat that was in flight when the beat was
+    stopped (a loaded machine delivers it late); a drive that beats on never leaves a
+    window empty.
+    """
+    for _ in range(3):
+        try:
+            node.nmt.wait_for_heartbeat(timeout=0.5)
+        except NmtError:
+            return True
+    return False
+
+
 def test_heartbeat_loss_is_noticed_by_a_heartbeat_consumer(
     hub: HubHandle, drives_and_master: tuple[canopen.Network, dict[int, BaseNode402]]
 ) -> None:
@@ -146,15 +161,12 @@ def test_heartbeat_loss_is_noticed_by_a_heartbeat_consumer(
         node.nmt.wait_for_heartbeat(timeout=5.0)
     # The drive stops beating (drive fault) ...
     nodes[1].sdo[0x2100].raw = 4
-    with pytest.raises(NmtError):
-        # 0.5 s = 5 heartbeat periods without one.
-        nodes[1].nmt.wait_for_heartbeat(timeout=0.5)
+    assert _heartbeat_stops(nodes[1])
     nodes[3].nmt.wait_for_heartbeat(timeout=1.0)  # the others beat on
     nodes[1].sdo[0x2100].raw = 0
     nodes[1].nmt.wait_for_heartbeat(timeout=1.0)
     # ... or the bus loses the node (bus fault in the hub).
     hub.call(lambda: hub.hub.faults.silence_node(node_id=2))
-    with pytest.raises(NmtError):
-        nodes[2].nmt.wait_for_heartbeat(timeout=0.5)
+    assert _heartbeat_stops(nodes[2])
     hub.call(lambda: hub.hub.faults.unsilence_node(node_id=2))
     nodes[2].nmt.wait_for_heartbeat(timeout=1.0)

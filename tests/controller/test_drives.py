@@ -205,6 +205,31 @@ def test_a_lost_trigger_frame_is_repeated_by_the_next_poll(bench: Bench) -> None
     assert wait_for(lambda: drum.set_points == [1571])
 
 
+def test_a_repeated_trigger_asks_for_the_same_absolute_target(bench: Bench) -> None:
+    bench.bus.start()
+    drum = bench.drives[DriveRole.SINGULATOR]
+    with drum.lock:
+        drum.deaf = True  # the trigger's frames are lost
+    bench.bus.trigger()
+    time.sleep(0.05)
+    assert not bench.bus.trigger_acknowledged()
+    with drum.lock:
+        drum.deaf = False
+    bench.bus.repeat_trigger()
+    assert wait_for(bench.bus.trigger_acknowledged)
+    assert drum.set_points == [1571]
+    # a repeat the drive did not need (its acknowledge was only late): the same target
+    # again, so the drum stays where the one trigger sent it
+    bench.bus.repeat_trigger()
+    assert wait_for(lambda: len(drum.set_points) == 2)
+    assert drum.set_points == [1571, 1571]
+    assert drum.position_um == 1571
+    bench.bus.command_speeds(c1_speed_m_s=0.0, c2_speed_m_s=0.0)  # ack seen: bit 4 drops
+    assert wait_for(lambda: not bench.bus.trigger_acknowledged())
+    bench.bus.trigger()  # the next trigger is one pitch further
+    assert wait_for(lambda: drum.set_points == [1571, 1571, 3142])
+
+
 def test_position_is_carried_from_its_tpdo_to_the_instant_asked_for(bench: Bench) -> None:
     bench.bus.start()
     bench.bus.command_speeds(c1_speed_m_s=0.3, c2_speed_m_s=0.46)

@@ -281,10 +281,23 @@ class _SlowGateway:
 
 
 class _RecordingDrives:
-    """Drives that are always healthy and record the instants they are asked about."""
+    """Drives that are always healthy and record the instants they are asked about.
 
-    def __init__(self) -> None:
+    The drum acknowledges a set-point after ``ack_after`` sends of it (trigger and
+    repeats; ``None``: never) and ``ack_delay_s`` on the clock.
+    """
+
+    def __init__(
+        self,
+        clock: ManualClock | None = None,
+        *,
+        ack_after: int | None = 1,
+        ack_delay_s: float = 0.001,
+    ) -> None:
+        self.clock = clock
+        self.ack_after, self.ack_delay_s = ack_after, ack_delay_s
         self.asked_at_s: list[float] = []
+        self.sends_at_s: list[float] = []
 
     def start(self) -> None:
         pass
@@ -292,8 +305,19 @@ class _RecordingDrives:
     def command_speeds(self, *, c1_speed_m_s: float, c2_speed_m_s: float) -> None:
         del c1_speed_m_s, c2_speed_m_s
 
+    def _now(self) -> float:
+        return 0.0 if self.clock is None else self.clock.t
+
     def trigger(self) -> None:
-        pass
+        self.sends_at_s = [self._now()]
+
+    def repeat_trigger(self) -> None:
+        self.sends_at_s.append(self._now())
+
+    def trigger_acknowledged(self) -> bool:
+        if self.ack_after is None or len(self.sends_at_s) < self.ack_after:
+            return False
+        return self._now() >= self.sends_at_s[self.ack_after - 1] + self.ack_delay_s
 
     def actuals(self, role: DriveRole, *, now_s: float) -> DriveActuals:
         del role
@@ -329,3 +353,40 @@ def test_the_poll_instant_is_the_middle_of_the_read_and_the_drives_are_asked_at_
     finally:
         runtime.shutdown()
         log.close()
+
+
+@pytest.mark.parametrize(
+    ("ack_after", "repeats_expected"),
+    [(1, 0), (2, 1), (3, 2), (None, 2)],
+    ids=["acknowledged", "first-lost", "two-lost", "never"],
+)
+def test_an_unacknowledged_trigger_is_repeated_after_the_ack_timeout(
+    tmp_path: Path, ack_after: int | None, repeats_expected: int
+) -> None:
+    cfg = plant_config()
+    clock = ManualClock()
+    clock.t = 50.0
+    drives = _RecordingDrives(clock, ack_after=ack_after)
+    log_path = tmp_path / "log.jsonl"
+    log = EventLog(path=log_path)
+    runtime = ControllerRuntime(
+        config=cfg,
+        clock=clock,
+        gateway=_SlowGateway(clock, read_s=0.0, words=cfg.station.input_words()),
+        drives=drives,
+        log=log,
+    )
+    try:
+        runtime._send_trigger(planned_at_s=50.0, now_s=50.0)  # the unit under test
+    finally:
+        log.close()
+    timeout = cfg.can.trigger_ack_timeout_s
+    assert cfg.can.trigger_repeats == 2
+    # every repeat follows the previous send by the ack timeout (to the 0.5 ms ack poll)
+    assert drives.sends_at_s == pytest.approx(
+        [50.0 + k * timeout for k in range(repeats_expected + 1)], abs=1e-9
+    )
+    events = [json.loads(line) for line in log_path.read_text().splitlines()]
+    repeated = [e for e in events if e["event"] == "trigger_repeated"]
+    assert [e["repeat"] for e in repeated] == list(range(1, repeats_expected + 1))
+    assert runtime.core.triggers == 1  # one trigger, however many frames it took
