@@ -234,7 +234,10 @@ def test_closed_loop_trigger_between_polls(make_rig: Callable[..., Rig]) -> None
         planned = [e for e in rig.events() if e["event"] == "trigger_planned"]
         # planned between polls (the fire instant is not a poll instant)
         assert planned[0]["fire_at_s"] > planned[0]["at_s"]
-        assert drum.set_points == [1571]
+        # one trigger, one pitch: the fake drum sends its acknowledge only every 10 ms,
+        # so the runtime may repeat the set-point (4 ms timeout), with the same target
+        assert set(drum.set_points) == {1571}
+        assert drum.position_um == 1571
         # the trigger may come a little before the truth crossing: let the plant reach it
         assert wait_for(lambda: bool(crossing))
     finally:
