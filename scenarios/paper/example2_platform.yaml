@@ -45,6 +45,7 @@ variants:
       - kind: real_time
   - name: free_response
     # Table V's identification run: the platform alone from 0.15 m
+    controller: *platform_reference
     plant:
       platform: {x0_m: 0.15}
       objects:
@@ -57,4 +58,8 @@ variants:
         spring_N_m: 267.0
         tolerance: 0.05
         why: Table V within 5 %, from LAH2 at the controller's 40 ms polls
+      - kind: no_false_slip_alarm
+        why: >-
+          nothing rides the platform; the rods LAH2 sees are its markers (with the
+          drive reference they were judged against C2 and alarmed at start-up)
       - kind: real_time
