@@ -279,21 +279,20 @@ class DriveBus:
 
         return on_heartbeat
 
-    def _tpdo_callback(self, state: _DriveState) -> Callable[[Any], None]:
+    def _tpdo_callback(
+        self, state: _DriveState, *, carries_position: bool = False
+    ) -> Callable[[Any], None]:
+        """Stamps a TPDO's arrival: TPDO1 (statusword) or the position actual's TPDO."""
+
         def on_tpdo(pdo_map: Any) -> None:
             del pdo_map
             with self._lock:
-                state.last_tpdo_at_s = self._clock()
+                if carries_position:
+                    state.last_position_at_s = self._clock()
+                else:
+                    state.last_tpdo_at_s = self._clock()
 
         return on_tpdo
-
-    def _position_callback(self, state: _DriveState) -> Callable[[Any], None]:
-        def on_position(pdo_map: Any) -> None:
-            del pdo_map
-            with self._lock:
-                state.last_position_at_s = self._clock()
-
-        return on_position
 
     def _emcy_callback(self, state: _DriveState) -> Callable[[Any], None]:
         def on_emcy(entry: Any) -> None:
@@ -345,7 +344,7 @@ class DriveBus:
                 node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
                 node.tpdo[1].add_callback(self._tpdo_callback(state))
                 if role is not DriveRole.SINGULATOR:
-                    node.tpdo[2].add_callback(self._position_callback(state))
+                    node.tpdo[2].add_callback(self._tpdo_callback(state, carries_position=True))
                 state.state_machine_ready = True
             # BaseNode402 reads the state from the last TPDO: wait for a fresh one so it
             # does not start from a stale or all-zero ("not ready") statusword.
