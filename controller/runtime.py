@@ -371,14 +371,10 @@ class ControllerRuntime:
         cfg = self.config.can
         attempt_at_s = sent_at_s
         for repeat in range(1, cfg.trigger_repeats + 1):
-            deadline = attempt_at_s + cfg.trigger_ack_timeout_s
-            while not self.drives.trigger_acknowledged():
-                now = self.clock.now()
-                if now >= deadline:
-                    break
-                if not self.clock.sleep_until(min(deadline, now + ACK_POLL_S), self.stop):
-                    return
-            else:
+            if (
+                self._acknowledged_by(attempt_at_s + cfg.trigger_ack_timeout_s)
+                or self.stop.is_set()
+            ):
                 return
             try:
                 self.drives.repeat_trigger()
@@ -396,6 +392,16 @@ class ControllerRuntime:
                     "after_s": attempt_at_s - sent_at_s,
                 }
             )
+
+    def _acknowledged_by(self, deadline_s: float) -> bool:
+        """Wait for the drum's set-point acknowledge until ``deadline_s`` (or a stop)."""
+        while not self.drives.trigger_acknowledged():
+            now = self.clock.now()
+            if now >= deadline_s:
+                return False
+            if not self.clock.sleep_until(min(deadline_s, now + ACK_POLL_S), self.stop):
+                return False
+        return True
 
     def run(self, *, max_cycles: int | None = None) -> LoopStats:
         """Run the loop until :attr:`stop` is set; then shut down safely."""

@@ -11,14 +11,16 @@ reads a clock or does I/O, and nothing mutates the caller's data.
   integrated belt position (the drive's position actual, 0x6064): without slip the
   offset ``edge - belt`` is constant, so slip is a drift of that offset.  It fuses the
   leading and the trailing edge (each re-referenced whenever its signal jumps to another
-  object or drops out) and alarms when the fused drift exceeds a threshold.  A velocity
-  estimate comes out of the same state: belt speed plus the drift's slope.
+  object or drops out) and alarms when the fused drift exceeds a threshold.  The drift
+  is counted beyond what quantization allows (:class:`ReferenceBand`), so without slip
+  it is zero.  A velocity estimate comes out of the same state: belt speed plus the
+  slope of the offset.
 
 Why the drift is the better statistic: (5) differentiates a signal quantized to one
 beam pitch, so quantization alone makes up to ``2 d_x / T`` of velocity noise
 (0.25 m/s at 5 mm and 40 ms) and the threshold v_m must sit above it; the drift is
-the integral of the relative speed and its noise is bounded by about one pitch, so a
-relative speed dv is seen after roughly ``threshold / dv`` instead of never.
+the integral of the relative speed, quantization only delays it by up to a pitch, so a
+relative speed dv is seen after roughly ``(threshold + pitch / 2) / dv`` instead of never.
 """
 
 from __future__ import annotations

@@ -42,12 +42,13 @@ sensors:
   # = 8.0 ms + half the conversion period (4.5 ms) + half the array's scan period (LAH
   # 5 ms, LAV 7 ms). In the rig a fit of the read LAH1 edge against the truth gives zero
   # mean error at 12.5 ms. Measure it on the line (docs/controller.md).
-  # latency_spread_s: how much that age varies from poll to poll. The module's
-  # conversion holds its value for 4.5 ms; the array's scan (5 ms) is held too, but the
-  # 20 Hz filter after it smooths that staircase to about a tenth: 5 ms in all.
+  # latency_spread_s: how much that age varies from poll to poll (the slip detector's
+  # LAH quantization). The module's conversion holds its value for 4.5 ms; the array's
+  # scan (5 ms) is held too, but the 20 Hz filter after it smooths that staircase to
+  # about a tenth: 5 ms in all.
   lah1: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.05, latency_s: 0.013, latency_spread_s: 0.005}
   lah2: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.01, latency_s: 0.013, latency_spread_s: 0.005}
-  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1, latency_s: 0.014, latency_spread_s: 0.005}
+  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1, latency_s: 0.014}
   beta: 2                        # a one-beam extent is noise (a feather, dust, a stuck beam)
   stuck_beam_s: 0.3              # a motionless one-beam reading this long: the beam is stuck
 

@@ -3,6 +3,7 @@ real monotonic clock; gateway loss -> safe state -> recovery, drive fault, trigg
 
 from __future__ import annotations
 
+import contextlib
 import json
 import threading
 import time
@@ -334,28 +335,38 @@ class _RecordingDrives:
         pass
 
 
-def test_the_poll_instant_is_the_middle_of_the_read_and_the_drives_are_asked_at_it(
-    tmp_path: Path,
-) -> None:
+@contextlib.contextmanager
+def _manual_runtime(
+    tmp_path: Path, clock: ManualClock, drives: _RecordingDrives, *, read_s: float
+) -> Iterator[ControllerRuntime]:
+    """A runtime on the manual clock, a gateway whose reads take ``read_s`` and the log
+    at ``tmp_path / "log.jsonl"`` (closed, with the runtime, at the end)."""
     cfg = plant_config()
-    clock = ManualClock()
-    clock.t = 100.0
-    drives = _RecordingDrives()
     log = EventLog(path=tmp_path / "log.jsonl")
     runtime = ControllerRuntime(
         config=cfg,
         clock=clock,
-        gateway=_SlowGateway(clock, read_s=0.012, words=cfg.station.input_words()),
+        gateway=_SlowGateway(clock, read_s=read_s, words=cfg.station.input_words()),
         drives=drives,
         log=log,
     )
     try:
-        runtime.poll(100.0, 100.04)
-        # requested at 100.000 s, answered at 100.012 s: the image is of 100.006 s +- 6 ms
-        assert drives.asked_at_s == pytest.approx([100.006] * 3)
+        yield runtime
     finally:
         runtime.shutdown()
         log.close()
+
+
+def test_the_poll_instant_is_the_middle_of_the_read_and_the_drives_are_asked_at_it(
+    tmp_path: Path,
+) -> None:
+    clock = ManualClock()
+    clock.t = 100.0
+    drives = _RecordingDrives()
+    with _manual_runtime(tmp_path, clock, drives, read_s=0.012) as runtime:
+        runtime.poll(100.0, 100.04)
+        # requested at 100.000 s, answered at 100.012 s: the image is of 100.006 s +- 6 ms
+        assert drives.asked_at_s == pytest.approx([100.006] * 3)
 
 
 @pytest.mark.parametrize(
@@ -366,30 +377,20 @@ def test_the_poll_instant_is_the_middle_of_the_read_and_the_drives_are_asked_at_
 def test_an_unacknowledged_trigger_is_repeated_after_the_ack_timeout(
     tmp_path: Path, ack_after: int | None, repeats_expected: int
 ) -> None:
-    cfg = plant_config()
     clock = ManualClock()
     clock.t = 50.0
     drives = _RecordingDrives(clock, ack_after=ack_after)
-    log_path = tmp_path / "log.jsonl"
-    log = EventLog(path=log_path)
-    runtime = ControllerRuntime(
-        config=cfg,
-        clock=clock,
-        gateway=_SlowGateway(clock, read_s=0.0, words=cfg.station.input_words()),
-        drives=drives,
-        log=log,
-    )
-    try:
+    with _manual_runtime(tmp_path, clock, drives, read_s=0.0) as runtime:
         runtime._send_trigger(planned_at_s=50.0, now_s=50.0)  # the unit under test
-    finally:
-        log.close()
+        sends_at_s = list(drives.sends_at_s)  # (before the shutdown's own frames)
+    cfg = runtime.config
     timeout = cfg.can.trigger_ack_timeout_s
     assert cfg.can.trigger_repeats == 2
     # every repeat follows the previous send by the ack timeout (to the 0.5 ms ack poll)
-    assert drives.sends_at_s == pytest.approx(
+    assert sends_at_s == pytest.approx(
         [50.0 + k * timeout for k in range(repeats_expected + 1)], abs=1e-9
     )
-    events = [json.loads(line) for line in log_path.read_text().splitlines()]
+    events = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
     repeated = [e for e in events if e["event"] == "trigger_repeated"]
     assert [e["repeat"] for e in repeated] == list(range(1, repeats_expected + 1))
     assert runtime.core.triggers == 1  # one trigger, however many frames it took

@@ -126,7 +126,8 @@ def test_drift_detector_never_alarms_on_bounded_noise(
     speed: float, offset: float, noise: list[float]
 ) -> None:
     # Noise within half a pitch on each edge moves the fused drift by at most one pitch
-    # (reference mean and sample each off by < 2.4 mm): a 5 mm threshold never trips.
+    # (point samples: the reference midrange and a sample each off by < 2.4 mm): a 5 mm
+    # threshold never trips.
     det = DriftSlipDetector(threshold_m=0.005, reference_samples=3)
     for k, n in enumerate(noise):
         belt = speed * k * T
