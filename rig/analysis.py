@@ -20,7 +20,7 @@ import numpy as np
 from controller.errors import ControllerError
 from controller.profile import LavColumn, ProfileSource, column_speeds_m_s, lav_column
 from controller.station import StationReading, decode_image
-from controller.sysid import PlatformIdentification, damping_ratio_from_decrement, find_peaks
+from controller.sysid import PlatformIdentification, find_peaks, identification_from_decrement
 from controller.velocity import backward_difference_velocity_m_s
 from rig.evaluate import RunData, pdo_int32
 
@@ -198,15 +198,6 @@ def platform_identification(
     sigma = -float(np.polyfit(t, np.log(a), 1)[0])
     # extrema are half a damped period apart: t_d from their spacing, by least squares
     t_d = 2.0 * float(np.polyfit(np.arange(len(t)), t, 1)[0])
-    delta = sigma * t_d
-    xi = damping_ratio_from_decrement(delta)
-    mass = 2.0 * spring_N_m * (t_d / (2.0 * np.pi)) ** 2 * (1.0 - xi**2)  # (12a)
-    damping = 4.0 * np.pi * mass * xi / (t_d * np.sqrt(1.0 - xi**2))  # (12b)
-    return PlatformIdentification(
-        delta=delta,
-        damping_ratio=xi,
-        damped_period_s=t_d,
-        mass_kg=float(mass),
-        damping_N_s_m=float(damping),
-        peaks=tuple(used),
+    return identification_from_decrement(  # (12a), (12b)
+        delta=sigma * t_d, damped_period_s=t_d, spring_stiffness_N_m=spring_N_m, peaks=tuple(used)
     )

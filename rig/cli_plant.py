@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from rig.errors import RigError
+from rig.metrics import runs
 from rig.setups import SETUPS, example2
 from rig.simulate import simulate, write_csv
 
@@ -37,15 +38,6 @@ def register(subparsers: Any) -> None:
         help="folder for the plot and the trace (default out/plant)",
     )
     sim.set_defaults(func=run_simulate)
-
-
-def slip_intervals(time_s: np.ndarray, slipping: np.ndarray) -> list[tuple[float, float]]:
-    """(start, end) instants of each run of True in ``slipping``."""
-    flags = np.asarray(slipping, dtype=bool)
-    edges = np.diff(flags.astype(np.int8), prepend=0, append=0)
-    starts = np.flatnonzero(edges == 1)
-    ends = np.flatnonzero(edges == -1) - 1
-    return [(float(time_s[a]), float(time_s[b])) for a, b in zip(starts, ends, strict=True)]
 
 
 def _progress(now_s: float, stop_s: float) -> None:
@@ -76,8 +68,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     )
     surface = "platform_speed_m_s" if "platform_speed_m_s" in names else "c1_speed_m_s"
     for obj in k_objects:
-        intervals = slip_intervals(t, data[f"{obj}_slipping"])
-        text = ", ".join(f"{a:.3f}-{b:.3f} s" for a, b in intervals) or "none"
+        intervals = runs(t, data[f"{obj}_slipping"])
+        text = ", ".join(f"{iv.start_s:.3f}-{iv.end_s:.3f} s" for iv in intervals) or "none"
         print(f"  {obj}: slip intervals: {text}")
         if surface in names and f"{obj}_speed_m_s" in names:
             rel = np.abs(data[f"{obj}_speed_m_s"] - data[surface])

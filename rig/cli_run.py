@@ -96,7 +96,7 @@ def rebuild_report(args: argparse.Namespace) -> int:
         scenario = recorded_scenario(folder)
         evaluation = evaluate(folder, scenario)
         write_metrics(folder, scenario, evaluation)
-        print(write_run_report(folder))
+        print(write_run_report(folder, data=evaluation.data))
         return 0 if evaluation.passed else 1
     runs = sorted(p.parent for p in folder.glob("*/run.json"))
     if not runs:
@@ -119,7 +119,7 @@ def rebuild_report(args: argparse.Namespace) -> int:
             )
             continue
         write_metrics(run_dir, scenario, evaluation)
-        write_run_report(run_dir)
+        write_run_report(run_dir, data=evaluation.data)
         summaries.append(
             RunSummary(
                 name=scenario.name,

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from controller.config import ControllerConfig, load_config
+from controller.drives import CW_NEW_SET_POINT
 from rig import metrics as m
 from rig.recorder import read_jsonl
 from rig.scenario import (
@@ -53,7 +54,6 @@ RIG_LAG_P99_BOUND_S = 0.005
 RIG_LAG_MAX_BOUND_S = 0.200
 # True slips shorter than this cannot show in 40 ms polls and are not counted as events.
 MIN_SLIP_EVENT_S = 0.04
-NEW_SET_POINT = 0x0010
 
 
 @dataclass(kw_only=True)
@@ -124,6 +124,8 @@ class Verdict:
 class Evaluation:
     metrics: dict[str, Any] = field(default_factory=dict)
     verdicts: list[Verdict] = field(default_factory=list)
+    # the recorded files it was computed from (the report reuses them)
+    data: RunData | None = field(default=None, repr=False, compare=False)
 
     @property
     def passed(self) -> bool:
@@ -176,7 +178,8 @@ def trigger_instants(data: RunData) -> list[float]:
             word = struct.unpack_from("<H", raw, 4)[0]
         else:
             continue
-        if word & NEW_SET_POINT and not previous & NEW_SET_POINT and target != triggered_target:
+        rising = word & CW_NEW_SET_POINT and not previous & CW_NEW_SET_POINT
+        if rising and target != triggered_target:
             out.append(data.t(f["clock_s"]))
             triggered_target = target
         previous = word
@@ -673,7 +676,7 @@ def evaluate(out: Path, scenario: Scenario) -> Evaluation:
     metrics = compute(data, scenario)
     metrics.update(analyses(data, scenario))
     verdicts = rig_verdicts(metrics, data) + [verdict(e, metrics) for e in scenario.expect]
-    return Evaluation(metrics=metrics, verdicts=verdicts)
+    return Evaluation(metrics=metrics, verdicts=verdicts, data=data)
 
 
 def write_metrics(out: Path, scenario: Scenario, evaluation: Evaluation) -> Path:

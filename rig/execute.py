@@ -64,7 +64,7 @@ def execute(scenario: Scenario, *, path: Path, out: Path, progress: bool = True)
                 0, Verdict(requirement="run set up", limit="no error", measured=error, passed=False)
             )
         write_metrics(out, scenario, evaluation)
-        write_run_report(out)
+        write_run_report(out, data=evaluation.data)
     return Outcome(
         name=scenario.name,
         out=out,

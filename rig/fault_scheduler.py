@@ -146,10 +146,6 @@ class FaultScheduler:
                 )
                 p.done = True
 
-    def first_on_s(self) -> float | None:
-        starts = [e.plant_time_s for e in self.log if e.action == "on"]
-        return min(starts) if starts else None
-
     # ---- one mapping from scenario fault to emulator call
     def _apply(self, p: _Pending, plant_time_s: float) -> Callable[[], None] | None:
         fault, t = p.fault, self.targets

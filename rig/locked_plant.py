@@ -80,6 +80,13 @@ class LockedPlant:
             raise RigError("the plant is already running")
         self._origin_s = self.clock.now_s() - self.plant.time_s
 
+    @property
+    def origin_clock_s(self) -> float:
+        """The clock's reading at plant time 0 (s)."""
+        if self._origin_s is None:
+            raise RigError("the plant has not been started")
+        return self._origin_s
+
     def rig_time_s(self) -> float:
         """The clock's reading in plant-time terms (seconds since start)."""
         if self._origin_s is None:

@@ -97,6 +97,7 @@ class Plant:
     ) -> None:
         self.fmu_path = Path(fmu_path)
         self._log = _LogBook()
+        self._get_plans: dict[tuple[str, ...], list[tuple[str, list[int], list[str]]]] = {}
         description = read_model_description(str(self.fmu_path))
         self._vars: dict[str, _VarRef] = {
             v.name: _VarRef(v.name, v.type, v.valueReference, v.causality)
@@ -145,14 +146,6 @@ class Plant:
             refs.append(ref)
         return refs
 
-    @property
-    def log_messages(self) -> list[str]:
-        """Everything the FMU logged so far."""
-        return list(self._log.messages)
-
-    def variable_names(self, causality: str | None = None) -> list[str]:
-        return [n for n, v in self._vars.items() if causality in (None, v.causality)]
-
     def set(self, values: Mapping[str, Value], *, allow: set[str] | None = None) -> None:
         """Set variables by name (inputs at any time, parameters before initialization)."""
         by_type: dict[str, tuple[list[int], list[Value]]] = {}
@@ -174,18 +167,26 @@ class Plant:
 
     def get(self, names: Sequence[str]) -> dict[str, Value]:
         """Current values by name."""
-        refs = self._refs(names)
+        key = tuple(names)
+        plan = self._get_plans.get(key)
+        if plan is None:
+            # Grouped by type once per name list: the rig reads the same ~50 names every
+            # ticker row and at every request.
+            refs = self._refs(key)
+            plan = [
+                (getter, [r.value_reference for r in chosen], [r.name for r in chosen])
+                for type_name, getter in (
+                    ("Real", "getReal"),
+                    ("Integer", "getInteger"),
+                    ("Boolean", "getBoolean"),
+                )
+                if (chosen := [r for r in refs if r.type == type_name])
+            ]
+            self._get_plans[key] = plan
         result: dict[str, Value] = {}
-        for type_name, getter in (
-            ("Real", "getReal"),
-            ("Integer", "getInteger"),
-            ("Boolean", "getBoolean"),
-        ):
-            chosen = [r for r in refs if r.type == type_name]
-            if chosen:
-                values = self._call(getter, [r.value_reference for r in chosen])
-                result.update({r.name: v for r, v in zip(chosen, values, strict=True)})
-        return {name: result[name] for name in names}
+        for getter, vrs, chosen_names in plan:
+            result.update(zip(chosen_names, self._call(getter, vrs), strict=True))
+        return {name: result[name] for name in key}
 
     def step(self, step_s: float) -> None:
         """Advance the plant by ``step_s`` seconds (the FMU subdivides at its internal step)."""

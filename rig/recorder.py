@@ -25,7 +25,6 @@ class JsonLines:
     def __init__(self, path: Path) -> None:
         self.path = path
         self._file: IO[str] | None = path.open("w", encoding="utf-8")
-        self.lines = 0
 
     def flush(self) -> None:
         if self._file is not None:
@@ -35,7 +34,6 @@ class JsonLines:
         if self._file is None:
             return  # closed: late callbacks during shutdown are dropped, not errors
         self._file.write(json.dumps(record, separators=(",", ":")) + "\n")
-        self.lines += 1
 
     def close(self) -> None:
         if self._file is not None:

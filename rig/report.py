@@ -135,11 +135,13 @@ tr.pass td.verdict{background:#cfc}tr.fail td.verdict{background:#fcc}
 </style>"""
 
 
-def write_run_report(folder: Path) -> Path:
-    """``report.html`` of one run from its ``metrics.json`` and recorded files."""
+def write_run_report(folder: Path, *, data: RunData | None = None) -> Path:
+    """``report.html`` of one run from its ``metrics.json`` and recorded files (``data``:
+    those files already loaded, e.g. by the evaluation)."""
     folder = Path(folder)
     metrics = json.loads((folder / "metrics.json").read_text())
-    data = load_run(folder)
+    if data is None:
+        data = load_run(folder)
     plots = plot_run(data, metrics, folder)
     passed = metrics["passed"]
     rt = metrics["real_time"]

@@ -42,7 +42,7 @@ from rig.fault_scheduler import FaultScheduler, FaultTargets
 from rig.locked_plant import LockedPlant
 from rig.plant import Plant, Value
 from rig.recorder import InterfaceRecorder
-from rig.scenario import Scenario, deep_merge, load_scenario, plant_parameters, walk_schedule
+from rig.scenario import Scenario, deep_merge, plant_parameters, walk_schedule
 from rig.signals import SIGNALS
 from rig.simulate import ensure_fmu
 from rig.trace import TraceRecorder
@@ -425,7 +425,8 @@ async def run_scenario(
             await asyncio.sleep(0.01)
 
         locked.start()
-        run_info.update(state="running", origin_clock_s=clock.now_s() - plant.time_s)
+        origin_clock_s = locked.origin_clock_s
+        run_info.update(state="running", origin_clock_s=origin_clock_s)
         write_run_json(out, run_info)
         recorder.event("origin", plant_time_s=0.0)
 
@@ -440,7 +441,7 @@ async def run_scenario(
                 next_flush_s = float(row["plant_time_s"]) + flush_every_s
             gateway.feed(
                 values={n: float(row[n]) for n in analog},
-                at_s=float(row["rig_time_s"]) + run_info["origin_clock_s"],
+                at_s=float(row["rig_time_s"]) + origin_clock_s,
             )
             faults.poll(float(row["plant_time_s"]))
             while walks and walks[0][0] <= float(row["plant_time_s"]):
@@ -531,9 +532,3 @@ async def _stop_controller(proc: asyncio.subprocess.Process | None) -> int | Non
                 proc.kill()
             await proc.wait()
     return proc.returncode
-
-
-def run_file(path: Path, *, out: Path, progress: bool = True) -> RunResult:
-    """Load and run a scenario file (blocking)."""
-    scenario = load_scenario(path)
-    return asyncio.run(run_scenario(scenario, scenario_path=Path(path), out=out, progress=progress))

@@ -74,4 +74,3 @@ SIGNALS: tuple[Signal, ...] = (
 )
 
 BY_NAME = {s.name: s for s in SIGNALS}
-BY_FMU_VARIABLE = {s.fmu_variable: s for s in SIGNALS}

@@ -53,7 +53,6 @@ class TraceRecorder:
         self._buffered = 0
         self._sink: pa.OSFile | None = None
         self._writer: ipc.RecordBatchStreamWriter | None = None
-        self.rows_written = 0
 
     def append(self, row: Mapping[str, Value]) -> None:
         if self._columns is None:
@@ -82,7 +81,6 @@ class TraceRecorder:
         )
         self._writer.write_batch(batch)
         self._sink.flush()
-        self.rows_written += self._buffered
         self._rows = {n: [] for n in self._rows}
         self._buffered = 0
 

@@ -99,9 +99,3 @@ def _data_path(data: Any, loc: Loc) -> Loc:
         else:
             node = None
     return tuple(path)
-
-
-def load_model(model: type[ModelT], path: Path) -> ModelT:
-    """Read, parse and validate a YAML file into ``model``."""
-    data, lines = load_yaml(path)
-    return validate(model, data, source=Path(path), lines=lines)
