@@ -621,9 +621,12 @@ class Bl20Gateway:
         def per_module(words: Callable[[int], list[int]]) -> _Reader:
             def read(offset: int, n: int) -> list[int]:
                 out: list[int] = []
+                by_slot: dict[int, list[int]] = {}  # each module's words once per read
                 for a in range(offset, offset + n):
                     slot, i = divmod(a, MODULE_AREA_WORDS)
-                    data = words(slot + 1)
+                    if slot not in by_slot:
+                        by_slot[slot] = words(slot + 1)
+                    data = by_slot[slot]
                     out.append(data[i] if i < len(data) else 0)
                 return out
 

@@ -931,16 +931,18 @@ class Cia402Drive:
             inhibit_s = (pdo_map.inhibit_time or 0) / 10_000.0  # 100 us units
             if now_s - tpdo.last_sent_at_s < inhibit_s - TIMER_EPSILON_S:
                 continue
-            data = self._fill(tpdo)
             timer_s = (pdo_map.event_timer or 0) / 1000.0
             timer_due = (
                 not changed_only
                 and timer_s > 0.0
                 and now_s - tpdo.last_sent_at_s >= timer_s - TIMER_EPSILON_S
             )
-            # Type 255 (device profile): timer and change of content; 254: timer only.
-            changed = trans_type == 255 and data != tpdo.last_data
-            if timer_due or changed:
+            # Type 255 (device profile): timer and change of content; 254: timer only,
+            # so its content is not even read between timer instants.
+            if not timer_due and trans_type != 255:
+                continue
+            data = self._fill(tpdo)
+            if timer_due or data != tpdo.last_data:
                 self._transmit(tpdo, now_s=now_s, data=data)
 
     def _fill(self, tpdo: _Tpdo) -> bytes:

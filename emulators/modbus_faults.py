@@ -31,12 +31,12 @@ class ProtocolFaultError(ValueError):
 @dataclass(frozen=True, kw_only=True)
 class ProtocolFaultState:
     """A snapshot of the state faults: ``delay_s``, ``drop_fraction`` (0..1),
-    ``exception_code`` (None = answer normally), ``inputs_frozen``."""
+    ``exception_code`` (None = answer normally).  Whether the inputs are frozen is the
+    gateway's own state (a reboot releases them)."""
 
     delay_s: float = 0.0
     drop_fraction: float = 0.0
     exception_code: int | None = None
-    inputs_frozen: bool = False
 
 
 class ProtocolFaults:
@@ -93,7 +93,6 @@ class ProtocolFaults:
         if self._freeze is None:
             raise ProtocolFaultError("protocol faults are not bound to a server")
         self._freeze(frozen)
-        self._state = dataclasses.replace(self._state, inputs_frozen=frozen)
 
     def reset_connections(self) -> None:
         """Reset every open connection now (the clients see a TCP RST)."""
@@ -111,8 +110,8 @@ class ProtocolFaults:
 
     def clear(self) -> None:
         """Switch every state fault off (delay, drop, exception, frozen inputs)."""
-        if self._state.inputs_frozen and self._freeze is not None:
-            self._freeze(False)
+        if self._freeze is not None:
+            self._freeze(False)  # a no-op when not frozen
         self._state = ProtocolFaultState()
 
     def should_drop(self) -> bool:

@@ -25,19 +25,14 @@ from emulators.bl20_4ai import CHANNEL_COUNT as AI_CHANNELS
 from emulators.bl20_4ai import AiFormat, AiRange
 from emulators.bl20_4do import CHANNEL_COUNT as DO_CHANNELS
 from rig.errors import RigError
+from rig.signals import SIGNALS
 
 DEFAULT_STATION_PATH = Path(__file__).with_name("stations") / "default.yaml"
 """The default station of ARCHITECTURE.md."""
 
-PLANT_SIGNALS: Mapping[str, str] = {
-    "lah1_leading_mA": "mA",
-    "lah1_trailing_mA": "mA",
-    "lah2_leading_mA": "mA",
-    "lah2_trailing_mA": "mA",
-    "lav_leading_V": "V",
-    "lav_trailing_V": "V",
-}
-"""The plant's analog outputs (FMU output variable names, ARCHITECTURE.md) and their unit."""
+PLANT_SIGNALS: Mapping[str, str] = {s.fmu_variable: s.unit for s in SIGNALS}
+"""The plant's analog outputs (FMU output variable names, ARCHITECTURE.md) and their unit,
+from the one declaration in :mod:`rig.signals`."""
 
 SIGNAL_OFF = "off"
 

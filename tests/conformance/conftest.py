@@ -14,14 +14,15 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.gateway.helpers import ThreadedServer, no_leaks
+from tests.gateway.helpers import ThreadedServer
+from tests.leaks import no_leaks
 
 ADDRESS_ENV = "BL20_ADDRESS"
 
 
 @pytest.fixture(autouse=True)
 def leak_check() -> Iterator[None]:
-    with no_leaks():
+    with no_leaks(grace_s=2.0):  # closed sockets and reaped children settle quickly
         yield
 
 

@@ -6,10 +6,10 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.gateway.helpers import no_leaks
+from tests.leaks import no_leaks
 
 
 @pytest.fixture(autouse=True)
 def leak_check() -> Iterator[None]:
-    with no_leaks():
+    with no_leaks(grace_s=2.0):  # closed sockets and reaped children settle quickly
         yield

@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import os
 import struct
 import threading
 import time
-from collections.abc import Callable, Coroutine, Iterator, Mapping
+from collections.abc import Callable, Coroutine, Mapping
 from concurrent.futures import Future
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -201,47 +199,3 @@ class ThreadedServer:
             return fn()
 
         return asyncio.run_coroutine_threadsafe(run(), self._loop).result(timeout=10.0)
-
-
-def open_sockets() -> int:
-    """Sockets this process holds open now."""
-    count = 0
-    for fd in os.listdir("/proc/self/fd"):
-        try:
-            if os.readlink(f"/proc/self/fd/{fd}").startswith("socket:"):
-                count += 1
-        except OSError:
-            continue  # the fd of the listdir itself, gone already
-    return count
-
-
-def child_pids() -> set[int]:
-    """Live child processes of this process."""
-    pids: set[int] = set()
-    for task in os.listdir("/proc/self/task"):
-        try:
-            text = Path(f"/proc/self/task/{task}/children").read_text()
-        except OSError:
-            continue
-        pids.update(int(p) for p in text.split())
-    return pids
-
-
-@contextmanager
-def no_leaks() -> Iterator[None]:
-    """Fail if a thread, socket or child process outlives the block."""
-    threads_before = set(threading.enumerate())
-    sockets_before = open_sockets()
-    children_before = child_pids()
-    yield
-    deadline = time.monotonic() + 2.0  # closed sockets and reaped children settle quickly
-    while True:
-        threads = [t for t in threading.enumerate() if t not in threads_before and t.is_alive()]
-        sockets = open_sockets() - sockets_before
-        children = child_pids() - children_before
-        if not (threads or sockets > 0 or children) or time.monotonic() > deadline:
-            break
-        time.sleep(0.02)
-    assert not threads, f"threads outlived the test: {threads}"
-    assert sockets <= 0, f"{sockets} socket(s) outlived the test"
-    assert not children, f"child processes outlived the test: {children}"

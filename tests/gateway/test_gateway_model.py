@@ -251,6 +251,12 @@ def test_write_is_checked_whole_before_anything_changes() -> None:
     assert code == 2
     code = exc_code(lambda: gw.write_registers(address=0x1020, values=[1], connection_id=1))
     assert code == 2
+    # a writable register followed by a hole (0x1132): refused whole, the first unchanged
+    code = exc_code(
+        lambda: gw.write_registers(address=CONNECTION_TIMEOUT, values=[5, 1], connection_id=1)
+    )
+    assert code == 2
+    assert gw.connection_timeout_s == 0
 
 
 def test_freeze_inputs_keeps_the_old_image() -> None:
