@@ -139,14 +139,17 @@ def test_scaling_at_beam_1_and_beam_n(fmu_path: Path) -> None:
         assert int(data["lah1_leading_beam"][0]) == beam
         assert int(data["lah1_trailing_beam"][0]) == beam
         assert data["lah1_leading_mA"][0] == pytest.approx(4 + 16 * beam / N, abs=1e-12)
-    assert 4 + 16 * 120 / N == 20.0
+        if beam == N:
+            assert data["lah1_leading_mA"][0] == pytest.approx(20.0)  # full scale
 
 
 def test_hold_keeps_the_last_measurement(fmu_path: Path) -> None:
+    # The belt runs backwards, so the object leaves over beam 1: a hold then reads beam
+    # 1 (4.13 mA), where "maximum" (mode 1) would read 20 mA.
     params = {
         "n_objects": 1,
         "obj1_x0_m": 1.3,
-        "c1_initial_speed_m_s": 1.0,
+        "c1_initial_speed_m_s": -1.0,
         "lah1_nothing_blocked": 2,
         "lah1_scan_period_s": 0.001,
     }
@@ -155,16 +158,18 @@ def test_hold_keeps_the_last_measurement(fmu_path: Path) -> None:
         params,
         stop_time_s=1.0,
         outputs=("lah1_leading_mA", "lah1_trailing_mA", "lah1_leading_beam"),
-        inputs={"c1_speed_cmd_m_s": 1.0},
+        inputs={"c1_speed_cmd_m_s": -1.0},
     )
     assert int(data["lah1_leading_beam"][-1]) == 0  # the object has left the array
-    assert data["lah1_leading_mA"][-1] == pytest.approx(20.0)  # held at beam 120
-    assert data["lah1_trailing_mA"][-1] == pytest.approx(20.0)
+    assert data["lah1_leading_mA"][-1] == pytest.approx(4 + 16 * 1 / N)  # held at beam 1
+    assert data["lah1_trailing_mA"][-1] == pytest.approx(4 + 16 * 1 / N)
 
 
 def test_blanking_and_stuck_beams(fmu_path: Path) -> None:
-    base = {"obj1_x0_m": 1.2, "lah1_blank_first": 95, "lah1_blank_last": 120}
-    blocked = [b for b in blocked_lah_beams(1.2, 0.2, 0.1, 0.02, "box") if b < 95]
+    covered = blocked_lah_beams(1.2, 0.2, 0.1, 0.02, "box")
+    base = {"obj1_x0_m": 1.2, "lah1_blank_first": 30, "lah1_blank_last": 120}
+    blocked = [b for b in covered if b < 30]
+    assert covered[-1] >= 30  # the blanked beams would be blocked
     data = _static(fmu_path, base)
     assert int(data["lah1_leading_beam"][0]) == blocked[-1]
     params = {"n_objects": 1, "obj1_x0_m": 0.5, "lah1_scan_period_s": 0.001}
@@ -182,11 +187,9 @@ def test_blanking_and_stuck_beams(fmu_path: Path) -> None:
         {"n_objects": 1, "obj1_x0_m": 1.2, "lah1_scan_period_s": 0.001},
         stop_time_s=0.01,
         outputs=("lah1_leading_beam",),
-        inputs={"lah1_stuck_made_beam": blocked_lah_beams(1.2, 0.2, 0.1, 0.02, "box")[-1]},
+        inputs={"lah1_stuck_made_beam": covered[-1]},
     )
-    assert (
-        int(data["lah1_leading_beam"][-1]) == blocked_lah_beams(1.2, 0.2, 0.1, 0.02, "box")[-1] - 1
-    )
+    assert int(data["lah1_leading_beam"][-1]) == covered[-1] - 1
 
 
 def test_outputs_hold_between_scans(fmu_path: Path) -> None:
