@@ -247,9 +247,8 @@ class ControllerCore:
         return bool(objects) and not objects[-1].triggered
 
     def _surface_step(self, *, now: float, reading: StationReading) -> DriveActuals | None:
-        """The LAH2-measured surface as if it were a drive (``surface_reference: lah2``)."""
-        if self.config.slip.surface_reference is not SurfaceReference.LAH2:
-            return None
+        """The LAH2-measured surface as if it were a drive (``surface_reference: lah2``;
+        called only then)."""
         pair = reading.lah2
         epoch = self._surface.epoch
         position = self._surface.update(

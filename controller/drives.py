@@ -392,10 +392,9 @@ class DriveBus:
         drum = self._drives[DriveRole.SINGULATOR]
         if drum.set_point_high:
             # CiA 402 handshake: bit 4 stays up until the drive acknowledges the set-point
-            # (statusword bit 12).  A lost trigger frame is so repeated by the next poll's
-            # frame (the trigger then one poll late); after the ack bit 4 drops.
-            statusword = int(drum.node.tpdo_values.get(0x6041, 0))
-            if statusword & SW_SET_POINT_ACK:
+            # (statusword bit 12).  A trigger still unacknowledged after the runtime's
+            # repeats is so repeated by the next poll's frame; after the ack bit 4 drops.
+            if self.trigger_acknowledged():
                 drum.node.rpdo[1]["Controlword"].raw = CW_ENABLE_OPERATION
                 drum.set_point_high = False
             self._transmit(drum)
@@ -417,8 +416,7 @@ class DriveBus:
 
     def trigger_acknowledged(self) -> bool:
         """The drum's statusword (TPDO1) shows the set-point acknowledged (bit 12)."""
-        drum = self._drives[DriveRole.SINGULATOR]
-        return bool(int(drum.node.tpdo_values.get(0x6041, 0)) & SW_SET_POINT_ACK)
+        return bool(self.statusword(DriveRole.SINGULATOR) & SW_SET_POINT_ACK)
 
     def _send_set_point(self, drum: _DriveState) -> None:
         rpdo = drum.node.rpdo[1]
@@ -441,7 +439,7 @@ class DriveBus:
         """
         state = self._drives[role]
         values = state.node.tpdo_values
-        statusword = int(values.get(0x6041, 0))
+        statusword = self.statusword(role)
         with self._lock:
             heartbeat_at = state.last_heartbeat_at_s
             emcy = list(state.emcy_active)

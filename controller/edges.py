@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from controller.errors import ScalingError
+from controller.scaling import beam_to_position_m
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -193,12 +194,12 @@ def decode_edge_pair(
     lead_m = (
         None
         if leading_beam is None or leading_beam >= beams
-        else first_beam_m + (leading_beam - 1) * pitch_m
+        else beam_to_position_m(beam=leading_beam, first_beam_m=first_beam_m, pitch_m=pitch_m)
     )
     trail_m = (
         None
         if trailing_beam is None or trailing_beam <= 1
-        else first_beam_m + (trailing_beam - 1) * pitch_m
+        else beam_to_position_m(beam=trailing_beam, first_beam_m=first_beam_m, pitch_m=pitch_m)
     )
     return EdgePair(leading_m=lead_m, trailing_m=trail_m, occupied=occupied)
 
@@ -260,7 +261,9 @@ class StuckBeamFilter:
             self._candidate, self._since_s = None, None
         if self.stuck_beam is None or pair is None:
             return pair, event
-        stuck_m = self.first_beam_m + (self.stuck_beam - 1) * self.pitch_m
+        stuck_m = beam_to_position_m(
+            beam=self.stuck_beam, first_beam_m=self.first_beam_m, pitch_m=self.pitch_m
+        )
         half = 0.5 * self.pitch_m
 
         def hide(position_m: float | None) -> float | None:

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from controller.errors import ControllerError
+from controller.scaling import beam_to_position_m
 
 
 class ProfileSource(enum.StrEnum):
@@ -60,7 +61,8 @@ def lav_column(
         return None
     low, high = sorted((first_beam, last_beam))
     return LavColumn(
-        bottom_m=first_beam_m + (low - 1) * pitch_m, top_m=first_beam_m + (high - 1) * pitch_m
+        bottom_m=beam_to_position_m(beam=low, first_beam_m=first_beam_m, pitch_m=pitch_m),
+        top_m=beam_to_position_m(beam=high, first_beam_m=first_beam_m, pitch_m=pitch_m),
     )
 
 

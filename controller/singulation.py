@@ -218,12 +218,6 @@ class FrontEdgeEstimator:
         self._last_belt_m = belt_position_m
         self._offsets.append(offset)
 
-    def seed(self, *, front_m: float, belt_position_m: float) -> None:
-        """Start from a front known by other means (the LAV onset), one sample."""
-        self._offsets.clear()
-        self._offsets.append(front_m - belt_position_m)
-        self._last_belt_m = belt_position_m
-
     def front_m(self, *, belt_position_m: float) -> float | None:
         """Estimated front position (m) at a belt position, ``None`` without samples."""
         if not self._offsets:

@@ -101,9 +101,25 @@ def identify_platform(
     if not 1 <= p <= len(peaks) - 1:
         raise ControllerError(f"periods p = {p} out of 1..{len(peaks) - 1}")
     used = peaks[: p + 1]
-    delta = math.log(used[0].value_m / used[-1].value_m) / p
+    return identification_from_decrement(
+        delta=math.log(used[0].value_m / used[-1].value_m) / p,
+        damped_period_s=(used[-1].at_s - used[0].at_s) / p,
+        spring_stiffness_N_m=spring_stiffness_N_m,
+        peaks=used,
+    )
+
+
+def identification_from_decrement(
+    *,
+    delta: float,
+    damped_period_s: float,
+    spring_stiffness_N_m: float,
+    peaks: tuple[Peak, ...],
+) -> PlatformIdentification:
+    """Mass (12a) and damping (12b) from the decrement delta, the damped period and the
+    known spring stiffness."""
     xi = damping_ratio_from_decrement(delta)
-    t_d = (used[-1].at_s - used[0].at_s) / p
+    t_d = damped_period_s
     mass = 2.0 * spring_stiffness_N_m * (t_d / (2.0 * math.pi)) ** 2 * (1.0 - xi**2)
     damping = 4.0 * math.pi * mass * xi / (t_d * math.sqrt(1.0 - xi**2))
     return PlatformIdentification(
@@ -112,5 +128,5 @@ def identify_platform(
         damped_period_s=t_d,
         mass_kg=mass,
         damping_N_s_m=damping,
-        peaks=used,
+        peaks=peaks,
     )

@@ -114,9 +114,6 @@ class GatewayServer:
         self._server = None
         self._thread = None
 
-    def output_word(self) -> int | None:
-        return self.writes[-1] if self.writes else None
-
 
 class FakeDrive:
     """A minimal CiA 402 drive: state machine, velocity or position, TPDOs, heartbeat.

@@ -8,6 +8,7 @@ import pytest
 
 from controller.config import ControllerConfig, SlipEstimator, TriggerMode
 from controller.core import Commands, ControllerCore, DriveActuals, PollInputs
+from controller.velocity import PaperSlipDetector
 from tests.controller.helpers import image, lah_beam_of, plant_config
 
 T = 0.04
@@ -121,6 +122,10 @@ def test_paper_estimator_is_selectable() -> None:
         update={"slip": cfg.slip.model_copy(update={"estimator": SlipEstimator.PAPER})}
     )
     core = ControllerCore(config=cfg)
+    assert all(
+        isinstance(channel.detector, PaperSlipDetector)
+        for channel in core._slip.values()  # (no public accessor: the unit under test)
+    )
     results = run_belt(core, polls=20, speed=0.3, front0=0.15)
     assert not any(c.output_word & 0b1 for _, c in results)
 

@@ -70,6 +70,18 @@ def bench() -> Iterator[Bench]:
 
 
 def test_start_configures_and_enables_every_drive(bench: Bench) -> None:
+    # the fakes' dictionaries start from the controller's own mapping, so the mapping's
+    # values alone prove nothing: record the SDO writes of the CiA 301 procedure
+    writes: dict[DriveRole, list[tuple[int, int, bytes]]] = {role: [] for role in bench.drives}
+    for role, drive in bench.drives.items():
+
+        def record(
+            *, index: int, subindex: int, od: object, data: bytes, role: DriveRole = role
+        ) -> None:
+            del od
+            writes[role].append((index, subindex, bytes(data)))
+
+        drive.node.add_write_callback(record)
     bench.bus.start()
     for role, drive in bench.drives.items():
         assert drive.statusword & 0x6F == 0x27, role
@@ -84,6 +96,12 @@ def test_start_configures_and_enables_every_drive(bench: Bench) -> None:
         # the PDO mapping was written (and re-enabled): TPDO1 starts with the statusword
         assert od.sdo[0x1A00][1].raw == 0x6041_0010
         assert od.sdo[0x1800][1].raw & 0x8000_0000 == 0
+        assert (0x1A00, 1, (0x6041_0010).to_bytes(4, "little")) in writes[role]
+        cob_writes = [
+            int.from_bytes(data, "little") for i, s, data in writes[role] if (i, s) == (0x1800, 1)
+        ]
+        # disabled (bit 31) while mapping, then enabled again
+        assert [bool(v & 0x8000_0000) for v in cob_writes] == [True, False], role
 
 
 def test_speeds_actuals_and_trigger(bench: Bench) -> None:
@@ -179,12 +197,7 @@ def test_new_set_point_bit_is_held_until_acknowledged(bench: Bench) -> None:
     bench.bus.trigger()
     assert wait_for(lambda: len(drum.set_points) == 1)
     # the drive acknowledges (statusword bit 12); the next poll's frame drops bit 4
-    assert wait_for(
-        lambda: (
-            int(bench.bus._drives[DriveRole.SINGULATOR].node.tpdo_values.get(0x6041, 0)) & 0x1000
-            != 0
-        )
-    )
+    assert wait_for(bench.bus.trigger_acknowledged)
     bench.bus.command_speeds(c1_speed_m_s=0.0, c2_speed_m_s=0.0)
     assert wait_for(lambda: drum.controlword & 0x10 == 0)
     bench.bus.trigger()
