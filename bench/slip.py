@@ -1,6 +1,6 @@
 """Slip-detection benchmark: the paper's (5)+(6) against our drift detector.
 
-    python bench/slip.py [--runs 30] [--seed 1]
+    python bench/slip.py [--runs 100] [--tune-runs 300] [--seed 1]
 
 An object (0.2 m long) rides C1 at 0.30 m/s through LAH1 (120 beams at 5 mm, 4-20 mA).
 Both detectors see the same signals through the controller's own decoding
@@ -39,8 +39,10 @@ from controller.scaling import (
     BeamScale,
     DataFormat,
     SignalRange,
+    beam_to_signal,
     raw_to_signal,
     signal_to_beam,
+    signal_to_raw,
 )
 from controller.velocity import DriftSlipDetector, PaperSlipDetector
 
@@ -62,15 +64,12 @@ REFERENCE_SAMPLES = _PLANT.slip.reference_samples  # the drift detector as shipp
 SMOOTHING = _PLANT.slip.smoothing_samples
 
 
-def raw_of_mA(current_mA: float) -> int:
-    value = round((current_mA - 4.0) / 16.0 * 32767)
-    return max(-0x8000, min(0x7FFF, value)) & 0xFFFF
-
-
-def measured_position_m(beam: int | None, rng: random.Random) -> int | None:
+def measured_beam(beam: int | None, rng: random.Random) -> int | None:
     """Through the wire: beam -> mA + noise -> ADC word -> mA -> beam (controller code)."""
-    signal = 4.0 if beam is None else 4.0 + 16.0 * beam / BEAMS
-    raw = raw_of_mA(signal + rng.gauss(0.0, ANALOG_SIGMA_MA))
+    signal = beam_to_signal(beam=beam, scale=SCALE)
+    raw = signal_to_raw(
+        signal=signal + rng.gauss(0.0, ANALOG_SIGMA_MA), signal_range=SignalRange.MA_4_20
+    )
     current = raw_to_signal(
         raw=raw, signal_range=SignalRange.MA_4_20, data_format=DataFormat.STANDARD_16BIT
     )
@@ -125,11 +124,11 @@ def simulate(
         belt_pos += speed * dt
         _, slip_m = relative_slip(t, onset_s, peak_m_s)
         front = front0 + belt_pos - slip_m
-        lead_beam = measured_position_m(
+        lead_beam = measured_beam(
             min(BEAMS, math.floor((front + rng.gauss(0, JITTER_SIGMA_M)) / PITCH_M) + 1), rng
         )
         rear = front - LENGTH_M + rng.gauss(0, JITTER_SIGMA_M)
-        trail_beam = measured_position_m(max(1, math.ceil(rear / PITCH_M) + 1), rng)
+        trail_beam = measured_beam(max(1, math.ceil(rear / PITCH_M) + 1), rng)
         pair = decode_edge_pair(
             leading_beam=lead_beam,
             trailing_beam=trail_beam,

@@ -40,11 +40,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, TriggerMode, load_config
 from controller.core import ControllerCore, DriveActuals, PollInputs
 from controller.runtime import MonotonicClock
+from controller.scaling import BeamScale, SignalRange, beam_to_signal, signal_to_raw
 
 PERIOD_S = 0.040
 E_D_M = 0.5
 PITCH_M = 0.005
 BEAMS = 120
+LAH_SCALE = BeamScale(beams=BEAMS, lo=4.0, hi=20.0, nothing_blocked=4.0)
 WALL_CAP_S = 100.0
 ANALOG_SIGMA_MA = 0.02
 JITTER_SIGMA_M = 0.001
@@ -63,13 +65,11 @@ def measure_wakeup_latency_s(samples: int = 200) -> list[float]:
 
 
 def raw_of_mA(current_mA: float) -> int:
-    value = round((current_mA - 4.0) / 16.0 * 32767)
-    return max(-0x8000, min(0x7FFF, value)) & 0xFFFF
+    return signal_to_raw(signal=current_mA, signal_range=SignalRange.MA_4_20)
 
 
 def lah_signal_mA(beam: int | None, rng: random.Random) -> float:
-    base = 4.0 if beam is None else 4.0 + 16.0 * beam / BEAMS
-    return base + rng.gauss(0.0, ANALOG_SIGMA_MA)
+    return beam_to_signal(beam=beam, scale=LAH_SCALE) + rng.gauss(0.0, ANALOG_SIGMA_MA)
 
 
 def last_beam_blocked(front_m: float) -> int | None:
