@@ -47,6 +47,7 @@ class GatewayClient:
     def __init__(self, *, gateway: GatewayConfig, station: StationConfig) -> None:
         self._gateway = gateway
         self._station = station
+        self._input_words = station.input_words()  # the packed image's length, every poll
         self._client = ModbusTcpClient(
             gateway.host,
             port=gateway.port,
@@ -115,7 +116,7 @@ class GatewayClient:
             GatewayError: connect failure, timeout, Modbus exception or short answer.
         """
         self._ensure_connected(now_s=now_s)
-        count = self._station.input_words()
+        count = self._input_words
         start = self._station.input_start_register
         try:
             if self._gateway.read_function is ModbusFunction.INPUT:

@@ -13,7 +13,14 @@ from dataclasses import dataclass
 from controller.config import ChannelConfig, LineArrayConfig, SensorsConfig, StationConfig
 from controller.edges import EdgePair, decode_edge_pair
 from controller.errors import ScalingError
-from controller.scaling import ChannelStatus, classify_signal, raw_to_signal, signal_to_beam
+from controller.scaling import (
+    BeamScale,
+    ChannelStatus,
+    DiagnosticLimits,
+    classify_signal,
+    raw_to_signal,
+    signal_to_beam,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,12 +58,11 @@ class StationReading:
 
 def _channel(
     *,
-    name: str,
     channel: ChannelConfig,
     image: Sequence[int],
     start: int,
-    station: StationConfig,
-    array: LineArrayConfig,
+    limits: DiagnosticLimits,
+    scale: BeamScale,
 ) -> ChannelReading:
     raw = image[channel.address - start]
     signal = raw_to_signal(
@@ -65,14 +71,11 @@ def _channel(
     status = classify_signal(
         signal=signal,
         signal_range=channel.signal_range,
-        limits=station.limits(),
+        limits=limits,
         raw=raw,
         data_format=channel.data_format,
     )
-    beam = (
-        signal_to_beam(signal=signal, scale=array.scale()) if status is ChannelStatus.OK else None
-    )
-    del name
+    beam = signal_to_beam(signal=signal, scale=scale) if status is ChannelStatus.OK else None
     return ChannelReading(raw=raw, signal=signal, status=status, beam=beam)
 
 
@@ -104,29 +107,30 @@ def decode_image(
         ScalingError: the image is shorter than the station map needs.
     """
     start = station.input_start_register
-    if len(image) < station.input_words():
-        raise ScalingError(
-            f"input image has {len(image)} words, the map needs {station.input_words()}"
-        )
-    arrays = {
-        "lah1": sensors.lah1,
-        "lah2": sensors.lah2,
-        "lav": sensors.lav,
+    needed = station.input_words()
+    if len(image) < needed:
+        raise ScalingError(f"input image has {len(image)} words, the map needs {needed}")
+    # built once per poll, not once per channel
+    limits = station.limits()
+    scales = {
+        "lah1": sensors.lah1.scale(),
+        "lah2": sensors.lah2.scale(),
+        "lav": sensors.lav.scale(),
     }
+    channel_map = station.channels()
     channels = {
         name: _channel(
-            name=name,
             channel=cfg,
             image=image,
             start=start,
-            station=station,
-            array=arrays[name.split("_")[0]],
+            limits=limits,
+            scale=scales[name.split("_")[0]],
         )
-        for name, cfg in station.channels().items()
+        for name, cfg in channel_map.items()
     }
     faults = [
         f"{name}: {reading.status.value} ({reading.signal:.3f} {cfg.signal_range.unit})"
-        for (name, reading), cfg in zip(channels.items(), station.channels().values(), strict=True)
+        for (name, reading), cfg in zip(channels.items(), channel_map.values(), strict=True)
         if reading.status is not ChannelStatus.OK
     ]
     status_word = image[station.status_register - start]
