@@ -334,11 +334,31 @@ def _line_map(
             _line_map(item, (*path, index), out)
 
 
-def _line_of(lines: dict[tuple[str | int, ...], int], loc: tuple[str | int, ...]) -> int:
+def line_of(lines: dict[tuple[str | int, ...], int], loc: tuple[str | int, ...]) -> int:
+    """The line of ``loc``, else of its nearest enclosing key (1 when none is known)."""
     for end in range(len(loc), -1, -1):
         if loc[:end] in lines:
             return lines[loc[:end]]
     return 1
+
+
+def yaml_with_lines(text: str) -> tuple[Any, dict[tuple[str | int, ...], int]]:
+    """Parse YAML text once: the data (as ``yaml.safe_load``) and the line of every key
+    and list item (from the parser's node marks; the rig's scenario files use it too).
+
+    Raises:
+        yaml.YAMLError: the text is not YAML.
+    """
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        data = loader.construct_document(node) if node is not None else None
+    finally:
+        loader.dispose()
+    lines: dict[tuple[str | int, ...], int] = {}
+    if node is not None:
+        _line_map(node, (), lines)
+    return data, lines
 
 
 def parse_config(text: str, *, source: str) -> ControllerConfig:
@@ -349,16 +369,13 @@ def parse_config(text: str, *, source: str) -> ControllerConfig:
             ``"<source>:<line>: <dotted.field>: <reason>"`` (one line per problem).
     """
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data: Any = yaml.safe_load(text)
+        data, lines = yaml_with_lines(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else 1
         raise ConfigError(f"{source}:{line}: YAML syntax error: {exc}") from exc
-    if not isinstance(data, dict) or node is None:
+    if not isinstance(data, dict):
         raise ConfigError(f"{source}:1: the file must hold a mapping of sections")
-    lines: dict[tuple[str | int, ...], int] = {}
-    _line_map(node, (), lines)
     try:
         return ControllerConfig.model_validate(data)
     except ValidationError as exc:
@@ -366,7 +383,7 @@ def parse_config(text: str, *, source: str) -> ControllerConfig:
         for error in exc.errors():
             loc = tuple(error["loc"])
             field = ".".join(str(part) for part in loc) or "(top level)"
-            problems.append(f"{source}:{_line_of(lines, loc)}: {field}: {error['msg']}")
+            problems.append(f"{source}:{line_of(lines, loc)}: {field}: {error['msg']}")
         raise ConfigError("\n".join(problems)) from exc
 
 

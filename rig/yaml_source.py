@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from controller.config import line_of, yaml_with_lines
 from rig.errors import RigError
 
 Loc = tuple[str | int, ...]
@@ -21,26 +22,6 @@ ModelT = TypeVar("ModelT", bound=BaseModel)
 
 class YamlValidationError(RigError):
     """A YAML file that cannot be read, parsed or validated; one line per problem."""
-
-
-def _line_map(node: yaml.Node, path: Loc, out: dict[Loc, int]) -> None:
-    out.setdefault(path, node.start_mark.line + 1)
-    if isinstance(node, yaml.MappingNode):
-        for key_node, value_node in node.value:
-            key = (*path, str(key_node.value))
-            out[key] = key_node.start_mark.line + 1
-            _line_map(value_node, key, out)
-            out[key] = key_node.start_mark.line + 1
-    elif isinstance(node, yaml.SequenceNode):
-        for index, item in enumerate(node.value):
-            _line_map(item, (*path, index), out)
-
-
-def _line_of(lines: dict[Loc, int], loc: Loc) -> int:
-    for end in range(len(loc), -1, -1):
-        if loc[:end] in lines:
-            return lines[loc[:end]]
-    return 1
 
 
 def dotted(loc: Loc) -> str:
@@ -58,16 +39,11 @@ def load_yaml(path: Path) -> tuple[Any, dict[Loc, int]]:
     except OSError as exc:
         raise YamlValidationError(f"{path}: cannot read: {exc.strerror}") from exc
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        return yaml_with_lines(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else 1
         raise YamlValidationError(f"{path}:{line}: YAML syntax error: {exc}") from exc
-    lines: dict[Loc, int] = {}
-    if node is not None:
-        _line_map(node, (), lines)
-    return data, lines
 
 
 def validate(model: type[ModelT], data: Any, *, source: Path, lines: dict[Loc, int]) -> ModelT:
@@ -79,7 +55,7 @@ def validate(model: type[ModelT], data: Any, *, source: Path, lines: dict[Loc, i
         problems = []
         for error in exc.errors():
             loc = _data_path(data, tuple(error["loc"]))
-            problems.append(f"{source}:{_line_of(lines, loc)}: {dotted(loc)}: {error['msg']}")
+            problems.append(f"{source}:{line_of(lines, loc)}: {dotted(loc)}: {error['msg']}")
         raise YamlValidationError("\n".join(problems)) from exc
 
 
