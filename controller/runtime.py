@@ -26,10 +26,11 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from controller.config import ControllerConfig
-from controller.core import Commands, ControllerCore, DriveActuals, PollInputs
+from controller.core import ControllerCore, DriveActuals, PollInputs
 from controller.drives import DriveRole
 from controller.errors import ControllerError, DriveError, GatewayError, GatewayUnavailableError
 from controller.eventlog import EventLog
+from controller.singulation import TriggerPlan
 
 DRIVE_RETRY_S = 5.0
 """Seconds between attempts to enable drives that failed to start."""
@@ -213,7 +214,6 @@ class ControllerRuntime:
         self.stop = threading.Event()
         self._drives_ok = False
         self._next_drive_attempt_s = float("-inf")
-        self.last_commands: Commands | None = None
         self._gateway_error_logged_at_s = float("-inf")
         self._gateway_errors_suppressed = 0
 
@@ -285,19 +285,12 @@ class ControllerRuntime:
                 consecutive_overruns=self.loop.stats.consecutive_overruns,
             )
         )
-        self.last_commands = commands
-        trigger_sent = False
-        if (
-            commands.trigger is not None
-            and self._drives_ok
-            and commands.trigger.fire_at_s <= self.clock.now() + IMMEDIATE_TRIGGER_S
-        ):
-            # Due before the rest of this poll's I/O could be done: wait for the instant
-            # and send the set-point first.
-            if not self.clock.sleep_until(commands.trigger.fire_at_s, self.stop):
-                return
-            self._send_trigger(planned_at_s=commands.trigger.fire_at_s, now_s=now_s)
-            trigger_sent = True
+        trigger = commands.trigger if self._drives_ok else None
+        # Due before the rest of this poll's I/O could be done: wait for the instant and
+        # send the set-point first; otherwise after that I/O.
+        early = trigger is not None and trigger.fire_at_s <= self.clock.now() + IMMEDIATE_TRIGGER_S
+        if early and trigger is not None and not self._fire(trigger, now_s=now_s):
+            return
         for event in commands.events:
             self.log.write(event)
         if self._drives_ok:
@@ -320,10 +313,15 @@ class ControllerRuntime:
             pass
         except GatewayError as exc:
             self._log_gateway_error(now_s=now_s, error=str(exc))
-        if commands.trigger is not None and self._drives_ok and not trigger_sent:
-            if not self.clock.sleep_until(commands.trigger.fire_at_s, self.stop):
-                return
-            self._send_trigger(planned_at_s=commands.trigger.fire_at_s, now_s=now_s)
+        if trigger is not None and not early:
+            self._fire(trigger, now_s=now_s)
+
+    def _fire(self, trigger: TriggerPlan, *, now_s: float) -> bool:
+        """Sleep to the trigger's instant and send it; False when stopped meanwhile."""
+        if not self.clock.sleep_until(trigger.fire_at_s, self.stop):
+            return False
+        self._send_trigger(planned_at_s=trigger.fire_at_s, now_s=now_s)
+        return True
 
     def _log_gateway_error(self, *, now_s: float, error: str) -> None:
         """At most one gateway error record per second (an outage fails every poll);
