@@ -4,6 +4,8 @@ independently of controller.scaling)."""
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 
 from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, load_config
 
@@ -68,3 +70,15 @@ def image(
         status,
         group,
     ]
+
+
+def wait_for(
+    predicate: Callable[[], bool], timeout_s: float = 3.0, *, interval_s: float = 0.01
+) -> bool:
+    """Poll ``predicate`` until it holds or ``timeout_s`` passes; its last value."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval_s)
+    return predicate()

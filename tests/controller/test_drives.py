@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from controller.config import CanConfig
 from controller.drives import DriveBus, DriveRole, unwrap_int32
+from tests.controller import helpers
 from tests.controller.fakes import FakeDrive
 from tests.controller.helpers import plant_config
 
@@ -23,12 +24,7 @@ WAIT_S = 3.0
 
 
 def wait_for(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
+    return helpers.wait_for(predicate, timeout_s)
 
 
 @dataclass

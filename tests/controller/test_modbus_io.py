@@ -7,7 +7,7 @@ import socket
 import struct
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
@@ -15,7 +15,7 @@ from controller.config import GatewayConfig
 from controller.errors import GatewayError, GatewayUnavailableError
 from controller.modbus_io import GatewayClient
 from tests.controller.fakes import GatewayServer
-from tests.controller.helpers import plant_config
+from tests.controller.helpers import plant_config, wait_for
 
 
 @pytest.fixture
@@ -197,16 +197,7 @@ def test_a_late_gateway_is_retried_at_once_and_gets_unconfirmed_outputs(
         client.send_outputs_unconfirmed(now_s=1.04, word=0b1000)
         # fire and forget: far below the 0.1 s timeout (1 s is generous for a loaded box)
         assert time.monotonic() - started < 1.0
-        assert wait_until(lambda: server.writes == [0b1000])
+        assert wait_for(lambda: server.writes == [0b1000])
         assert not client.connected  # dropped so that the late answer is never read
     finally:
         client.close()
-
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float = 3.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()

@@ -22,6 +22,7 @@ from controller.drives import DriveBus, DriveRole
 from controller.eventlog import EventLog
 from controller.modbus_io import GatewayClient
 from controller.runtime import ControllerRuntime, FixedPeriodLoop, MonotonicClock
+from tests.controller import helpers
 from tests.controller.fakes import FakeDrive, GatewayServer
 from tests.controller.helpers import image, lah_beam_of, plant_config
 
@@ -30,12 +31,7 @@ WAIT_S = 8.0
 
 
 def wait_for(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
+    return helpers.wait_for(predicate, timeout_s)
 
 
 class ManualClock:

@@ -21,6 +21,7 @@ from pymodbus.client import ModbusTcpClient
 from controller.config import CanConfig, with_endpoints
 from controller.drives import DriveBus, DriveRole
 from tests.canbus.conftest import HubHandle, Peer, python_peer, start_hub, stop_hub
+from tests.controller import helpers
 from tests.controller.fakes import REPO, EmulatedGateway
 from tests.controller.helpers import plant_config
 
@@ -30,12 +31,7 @@ WAIT_S = 10.0
 
 
 def wait_for(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
+    return helpers.wait_for(predicate, timeout_s, interval_s=0.02)
 
 
 @pytest.fixture
