@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import pytest
 from rig.plant import Plant, Value
 from rig.setups import Setup
 from rig.simulate import ensure_fmu, simulate
+from tests.leaks import no_leaks
 
 
 @pytest.fixture(scope="session")
@@ -21,10 +21,8 @@ def fmu_path() -> Path:
 
 @pytest.fixture(autouse=True)
 def no_leaked_threads() -> Iterator[None]:
-    before = set(threading.enumerate())
-    yield
-    leaked = [t for t in threading.enumerate() if t not in before and t.is_alive()]
-    assert not leaked, f"threads outlived the test: {leaked}"
+    with no_leaks(grace_s=1.0):  # threads, and sockets and child processes as elsewhere
+        yield
 
 
 def run(
