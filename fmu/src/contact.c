@@ -50,26 +50,26 @@ int object_can_stick(const Object *o, double surface_accel_m_s2, double g_m_s2) 
 
 static double sign_of(double x) { return (x > 0.0) - (x < 0.0); }
 
-double object_step(Object *o, const SurfaceMotion *s, double walk_speed_m_s, double g_m_s2,
-                   double h_s) {
+void object_step(Object *o, const SurfaceMotion *s, double walk_speed_m_s, double g_m_s2,
+                 double h_s) {
     double rel0, dir, a_obj, v_new, rel1;
     if (o->held) {
         /* pressed against the drum: no travel; it slides if the belt moves under it */
         o->speed_m_s = 0.0;
         o->sticking = fabs(s->speed_end_m_s) < 1e-9;
-        return 0.0;
+        return;
     }
     if (o->shape == SHAPE_ROD) {
         o->sticking = 1;
         o->speed_m_s = s->speed_end_m_s;
         o->front_m += s->travel_m;
-        return 0.0;
+        return;
     }
     if (o->sticking && !object_can_stick(o, s->accel_m_s2, g_m_s2)) o->sticking = 0;
     if (o->sticking) {
         o->speed_m_s = s->speed_end_m_s + walk_speed_m_s;
         o->front_m += s->travel_m + walk_speed_m_s * h_s;
-        return 0.0;
+        return;
     }
     rel0 = s->speed_start_m_s + walk_speed_m_s - o->speed_m_s;
     dir = rel0 != 0.0 ? sign_of(rel0) : sign_of(s->accel_m_s2);
@@ -83,6 +83,4 @@ double object_step(Object *o, const SurfaceMotion *s, double walk_speed_m_s, dou
     }
     o->front_m += 0.5 * (o->speed_m_s + v_new) * h_s;
     o->speed_m_s = v_new;
-    /* reaction of the friction force on the surface */
-    return o->sticking ? 0.0 : -o->mass_kg * a_obj;
 }

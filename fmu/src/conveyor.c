@@ -17,6 +17,5 @@ double conveyor_step(Conveyor *c, double speed_cmd_m_s, double h_s) {
     const double travel_m = speed_cmd_m_s * h_s + dv0 * c->tau_s * (1.0 - decay);
     c->speed_m_s = speed_cmd_m_s + dv0 * decay;
     c->position_m += travel_m;
-    c->accel_m_s2 = conveyor_accel(c, speed_cmd_m_s);
     return travel_m;
 }

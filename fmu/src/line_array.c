@@ -15,12 +15,11 @@
 /* Mark in blocked[1..N] the beams whose line crosses an object's silhouette. Only the
  * beams within an object's extent are tested, so a scan costs O(N + beams covered). */
 static void mark_objects(const LineArray *la, unsigned char *blocked, const Object *objects,
-                         const int *active, int n_objects) {
+                         int n_objects) {
     int k, beam;
     for (k = 0; k < n_objects; ++k) {
         const Object *o = &objects[k];
         const double rear = o->front_m - o->length_m;
-        if (!active[k]) continue;
         if (la->vertical) {
             /* beams y0 + (i-1) pitch at x: blocked from the silhouette's bottom to its top */
             const double top = object_top_m(o, la->x_m - rear);
@@ -71,11 +70,11 @@ double line_array_output(const LineArray *la, int beam, double previous) {
     }
 }
 
-void line_array_scan(LineArray *la, const Object *objects, const int *active, int n_objects) {
+void line_array_scan(LineArray *la, const Object *objects, int n_objects) {
     unsigned char blocked[LINE_ARRAY_MAX_BEAMS + 1];
     int beam, first = 0, last = 0, total = 0;
     memset(blocked, 0, (size_t)la->beams + 1);
-    mark_objects(la, blocked, objects, active, n_objects);
+    mark_objects(la, blocked, objects, n_objects);
     if (la->blank_first > 0)
         for (beam = la->blank_first; beam <= la->blank_last; ++beam) blocked[beam] = 0;
     if (la->stuck_blocked_beam > 0) blocked[la->stuck_blocked_beam] = 1;

@@ -209,13 +209,12 @@ static void read_array_inputs(ModelState *s) {
 }
 
 static void scan_due_arrays(ModelState *s) {
-    int a, active[PLANT_MAX_OBJECTS], k;
-    for (k = 0; k < PLANT_MAX_OBJECTS; ++k) active[k] = k < s->n_objects;
+    int a;
     for (a = 0; a < PLANT_NUM_ARRAYS; ++a) {
         LineArray *la = &s->la[a];
         /* 1e-9 s: absorbs the rounding of summed internal steps */
         if (la->next_scan_s <= s->time_s + 1e-9) {
-            line_array_scan(la, s->obj, active, s->n_objects);
+            line_array_scan(la, s->obj, s->n_objects);
             while (la->next_scan_s <= s->time_s + 1e-9) la->next_scan_s += la->scan_period_s;
         }
     }

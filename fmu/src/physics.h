@@ -13,11 +13,10 @@ typedef struct {
     double tau_s;
     double speed_m_s;
     double position_m;
-    double accel_m_s2;
 } Conveyor;
 
 /* Exact zero-order-hold step of (9) over h_s with the command held; returns the
- * belt travel during the step. accel_m_s2 is left at the value for the END of the step. */
+ * belt travel during the step. */
 double conveyor_step(Conveyor *c, double speed_cmd_m_s, double h_s);
 /* Acceleration at the current instant for a held command. */
 double conveyor_accel(const Conveyor *c, double speed_cmd_m_s);
@@ -73,10 +72,10 @@ typedef struct {
 /* Advance one object on its surface over h_s (stick-slip with Coulomb friction):
  * it sticks while |a_surface| <= mu_s g, slides with mu_k g toward the surface speed
  * plus walk_speed_m_s otherwise, and sticks again when the relative speed crosses zero.
- * Rods are mounted: they always move with the surface. Returns the friction force that
- * the object exerts on the surface (N, along x), non-zero only while sliding. */
-double object_step(Object *o, const SurfaceMotion *s, double walk_speed_m_s, double g_m_s2,
-                   double h_s);
+ * Rods are mounted: they always move with the surface. (Its load on a platform is
+ * platform_load's.) */
+void object_step(Object *o, const SurfaceMotion *s, double walk_speed_m_s, double g_m_s2,
+                 double h_s);
 /* Static friction can hold the object at this surface acceleration. */
 int object_can_stick(const Object *o, double surface_accel_m_s2, double g_m_s2);
 
@@ -108,9 +107,9 @@ typedef struct {
     double trailing_out;
 } LineArray;
 
-/* Scan the array against the objects (those with active[k] != 0) and update its
- * measured beams and analog outputs. */
-void line_array_scan(LineArray *la, const Object *objects, const int *active, int n_objects);
+/* Scan the array against the first n_objects objects and update its measured beams and
+ * analog outputs. */
+void line_array_scan(LineArray *la, const Object *objects, int n_objects);
 /* Analog value for measured beam number b (0 = nothing blocked) and the previous value. */
 double line_array_output(const LineArray *la, int beam, double previous);
 
