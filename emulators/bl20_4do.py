@@ -2,7 +2,8 @@
 
 A pure device model. The outputs are set from the packed output image (bits of register
 0x0800 onwards, bit-packed after any word-oriented output modules) and the rig reads them
-back with the instant of each change (:attr:`Bl20Do4.changes`), which is how it observes
+back with the instant of each change (``on_change``; the gateway keeps them as
+:attr:`~emulators.bl20_gateway.Bl20Gateway.output_changes`), which is how it observes
 the controller's slip alarm (do0 of slot 3, ARCHITECTURE.md).
 
 Diagnostics [I]: one word in the 0xA000 area, bit n = overcurrent / short circuit on
@@ -56,7 +57,6 @@ class Bl20Do4:
         self.config = config
         self._outputs = [False] * CHANNEL_COUNT
         self._overload = [False] * CHANNEL_COUNT
-        self.changes: list[DoChange] = []
         self.on_change = on_change
 
     @property
@@ -65,15 +65,15 @@ class Bl20Do4:
         return tuple(self._outputs)
 
     def set_outputs(self, *, bits: int, at_s: float) -> None:
-        """Set do0..do3 from the low 4 bits of ``bits`` at ``at_s`` (s); records changes."""
+        """Set do0..do3 from the low 4 bits of ``bits`` at ``at_s`` (s); reports changes."""
         for channel in range(CHANNEL_COUNT):
             value = bool(bits >> channel & 1)
             if value != self._outputs[channel]:
                 self._outputs[channel] = value
-                change = DoChange(slot=self.slot, channel=channel, value=value, at_s=at_s)
-                self.changes.append(change)
                 if self.on_change is not None:
-                    self.on_change(change)
+                    self.on_change(
+                        DoChange(slot=self.slot, channel=channel, value=value, at_s=at_s)
+                    )
 
     def output_bits_value(self) -> int:
         """do0..do3 as bits 0..3."""

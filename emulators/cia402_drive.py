@@ -243,7 +243,6 @@ class Cia402StateMachine:
     def __init__(self) -> None:
         self.state = S.NOT_READY_TO_SWITCH_ON
         self.quick_stop_option_code = 2
-        self.history: list[int] = []
 
     def _go(self, to_state: State402, command: Command402 | None = None) -> int:
         number = TRANSITIONS.get((self.state, to_state))
@@ -251,7 +250,6 @@ class Cia402StateMachine:
             raise Cia402TransitionError(from_state=self.state, to_state=to_state, command=command)
         log.debug("CiA 402 transition %d: %s -> %s", number, self.state.value, to_state.value)
         self.state = to_state
-        self.history.append(number)
         return number
 
     def initialised(self) -> int:
