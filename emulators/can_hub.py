@@ -495,7 +495,9 @@ class CanHub:
         while self._delayed and self._delayed[0][0] <= now_s:
             _, _, frame = heapq.heappop(self._delayed)
             if self.faults.is_bus_off(now_s=now_s):
+                # lost to a bus-off that began while it was delayed: counted as such too
                 self.stats.frames_dropped += 1
+                self.faults.counters.dropped_bus_off += 1
                 continue
             self._deliver(
                 CanFrame(
