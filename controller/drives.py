@@ -140,7 +140,9 @@ def build_object_dictionary(
         ("Error code", 0x603F, datatypes.UNSIGNED16, 0),
     ):
         od.add_object(_var(name, index, 0, dtype, default))
-    target = (0x60FF, 0, 32) if role is not DriveRole.SINGULATOR else (0x607A, 0, 32)
+    drum = role is DriveRole.SINGULATOR
+    target = (0x607A, 0, 32) if drum else (0x60FF, 0, 32)
+    actual = (0x6064, 0, 32) if drum else (0x606C, 0, 32)  # beside the statusword in TPDO1
     _pdo_records(
         od,
         com_index=0x1400,
@@ -149,24 +151,15 @@ def build_object_dictionary(
         event_timer_ms=0,
         mapped=[(0x6040, 0, 16), target],
     )
-    if role is DriveRole.SINGULATOR:
-        _pdo_records(
-            od,
-            com_index=0x1800,
-            map_index=0x1A00,
-            cob_id=0x180 + node_id,
-            event_timer_ms=event_timer_ms,
-            mapped=[(0x6041, 0, 16), (0x6064, 0, 32)],
-        )
-    else:
-        _pdo_records(
-            od,
-            com_index=0x1800,
-            map_index=0x1A00,
-            cob_id=0x180 + node_id,
-            event_timer_ms=event_timer_ms,
-            mapped=[(0x6041, 0, 16), (0x606C, 0, 32)],
-        )
+    _pdo_records(
+        od,
+        com_index=0x1800,
+        map_index=0x1A00,
+        cob_id=0x180 + node_id,
+        event_timer_ms=event_timer_ms,
+        mapped=[(0x6041, 0, 16), actual],
+    )
+    if not drum:
         _pdo_records(
             od,
             com_index=0x1801,
