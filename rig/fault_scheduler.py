@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from emulators import wiring
+from emulators.can_faults import BusFaults
 from emulators.cia402_drive import Cia402Drive, DriveFault
 from emulators.modbus_faults import ProtocolFaults
 from rig.errors import RigError
@@ -58,6 +59,9 @@ class GatewayFaultPort(Protocol):
 
 
 class BusFaultPort(Protocol):
+    @property
+    def faults(self) -> BusFaults: ...
+
     def bus_off(self, *, duration_s: float) -> None: ...
 
 
@@ -68,7 +72,6 @@ class FaultTargets:
     gateway: GatewayFaultPort
     protocol: ProtocolFaults
     hub: BusFaultPort
-    bus_faults: Any  # emulators.can_faults.BusFaults
     drives: Mapping[int, Cia402Drive]
     set_plant_inputs: Callable[[Mapping[str, float | int | bool]], None]
     # hold a conveyor drive's plant command at a speed (m/s), or release it (None)
@@ -207,13 +210,13 @@ class FaultScheduler:
         if isinstance(fault, FreezeInputsFault):
             protocol.freeze_inputs(frozen=True)
             return lambda: protocol.freeze_inputs(frozen=False)
-        bus = t.bus_faults
+        bus = t.hub.faults
         if isinstance(fault, CanDropFault):
-            rule = bus.drop_frames(rate=fault.rate, can_ids=fault.can_ids)
-            return lambda: bus.remove(rule)
+            drop = bus.drop_frames(rate=fault.rate, can_ids=fault.can_ids)
+            return lambda: bus.remove(drop)
         if isinstance(fault, CanDelayFault):
-            rule = bus.delay_frames(delay_s=fault.delay_s, can_ids=fault.can_ids)
-            return lambda: bus.remove(rule)
+            delay = bus.delay_frames(delay_s=fault.delay_s, can_ids=fault.can_ids)
+            return lambda: bus.remove(delay)
         if isinstance(fault, CanSilenceFault):
             node = fault.node
             bus.silence_node(node_id=node)

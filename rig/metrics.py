@@ -42,26 +42,24 @@ def runs(
     ]
 
 
-def rising_edges(changes: Sequence[tuple[float, bool]], *, initial: bool = False) -> list[float]:
-    """Instants where a boolean, given as (time, new value) changes, goes false -> true."""
+def _edges(changes: Sequence[tuple[float, bool]], *, to: bool, initial: bool) -> list[float]:
     edges: list[float] = []
     state = initial
     for at_s, value in sorted(changes, key=lambda c: c[0]):
-        if value and not state:
+        if bool(value) is to and bool(state) is not to:
             edges.append(at_s)
         state = value
     return edges
+
+
+def rising_edges(changes: Sequence[tuple[float, bool]], *, initial: bool = False) -> list[float]:
+    """Instants where a boolean, given as (time, new value) changes, goes false -> true."""
+    return _edges(changes, to=True, initial=initial)
 
 
 def falling_edges(changes: Sequence[tuple[float, bool]], *, initial: bool = False) -> list[float]:
     """Instants where a boolean goes true -> false."""
-    edges: list[float] = []
-    state = initial
-    for at_s, value in sorted(changes, key=lambda c: c[0]):
-        if state and not value:
-            edges.append(at_s)
-        state = value
-    return edges
+    return _edges(changes, to=False, initial=initial)
 
 
 def value_at(changes: Sequence[tuple[float, bool]], at_s: float, *, initial: bool = False) -> bool:

@@ -372,7 +372,6 @@ async def run_scenario(
                 gateway=gateway,
                 protocol=server.faults,
                 hub=hub,
-                bus_faults=hub.faults,
                 drives=by_node,
                 set_plant_inputs=set_plant_inputs,
                 override_drive_speed=port.override,
