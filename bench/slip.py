@@ -180,6 +180,22 @@ def make(kind: str, period_s: float, threshold: float) -> PaperSlipDetector | Dr
     )
 
 
+def no_slip_maxima(*, kind: str, period_s: float, runs: int, rng: random.Random) -> list[float]:
+    """The largest statistic of each of ``runs`` runs without slip (the detector's
+    threshold does not change its statistic)."""
+    maxima = []
+    for _ in range(runs):
+        stats = simulate(
+            period_s=period_s,
+            peak_m_s=0.0,
+            onset_s=99.0,
+            rng=rng,
+            detector=make(kind, period_s, 1e9),
+        )
+        maxima.append(max((s for _, s in stats), default=0.0))
+    return maxima
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=100, help="evaluation runs per cell")
@@ -206,31 +222,13 @@ def main() -> int:
         thresholds: dict[str, float] = {}
         for kind in ("paper", "ours"):
             rng = random.Random(f"tune-{args.seed}-{period}-{kind}")
-            worst = 0.0
-            for _ in range(args.tune_runs):
-                stats = simulate(
-                    period_s=period,
-                    peak_m_s=0.0,
-                    onset_s=99.0,
-                    rng=rng,
-                    detector=make(kind, period, 1e9),
-                )
-                worst = max([worst] + [s for _, s in stats])
-            thresholds[kind] = worst * 1.05
+            worst = no_slip_maxima(kind=kind, period_s=period, runs=args.tune_runs, rng=rng)
+            thresholds[kind] = max([0.0, *worst]) * 1.05
         false_no_slip = {}
         for kind in ("paper", "ours"):
             rng = random.Random(f"eval-noslip-{args.seed}-{period}-{kind}")
-            count = 0
-            for _ in range(args.runs):
-                stats = simulate(
-                    period_s=period,
-                    peak_m_s=0.0,
-                    onset_s=99.0,
-                    rng=rng,
-                    detector=make(kind, period, thresholds[kind]),
-                )
-                count += any(s > thresholds[kind] for _, s in stats)
-            false_no_slip[kind] = count
+            maxima = no_slip_maxima(kind=kind, period_s=period, runs=args.runs, rng=rng)
+            false_no_slip[kind] = sum(m > thresholds[kind] for m in maxima)
         for peak in PEAKS_M_S:
             cells = {}
             for kind in ("paper", "ours"):
