@@ -34,7 +34,7 @@ def test_status_word_and_group_diagnostics_are_copied_into_the_packed_image(
     station_address: Address,
 ) -> None:
     with client(station_address) as c:
-        intelligent_out, intelligent_in, digital_out, digital_in = c.read_registers(0x1010, 4)
+        _intelligent_out, intelligent_in, _digital_out, digital_in = c.read_registers(0x1010, 4)
         assert intelligent_in % 16 == 0
         # packed inputs: word modules, then digital inputs bit-packed, then the status area
         copy_at = intelligent_in // 16 + (digital_in + 15) // 16
@@ -43,8 +43,6 @@ def test_status_word_and_group_diagnostics_are_copied_into_the_packed_image(
         assert c.read_registers(copy_at, 2) == [status, group]
         # bit 0 of the status word says "some module has diagnostics"
         assert bool(status & 1) == any(c.read_registers(0x1018, 8))
-        assert intelligent_out >= 0
-        assert digital_out >= 0
 
 
 def test_supply_voltages_are_plausible(station_address: Address) -> None:
@@ -56,12 +54,11 @@ def test_supply_voltages_are_plausible(station_address: Address) -> None:
 
 def test_watchdog_and_connection_registers_are_readable(station_address: Address) -> None:
     with client(station_address) as c:
-        preset_ms, _reset = c.read_registers(0x1120, 2)
-        mode, timeout_s = c.read_registers(0x1130, 2)
-        assert 0 <= preset_ms <= 0xFFFF
+        # each read asserts an answer, not an exception (16-bit words need no range check)
+        c.read_registers(0x1120, 2)
+        mode, _timeout_s = c.read_registers(0x1130, 2)
         assert mode & ~0x0003 == 0
-        assert 0 <= timeout_s <= 0xFFFF
-        assert 0 <= c.read_registers(0x1020, 1)[0] <= 0xFFFF
+        c.read_registers(0x1020, 1)
 
 
 @pytest.mark.parametrize("fc", [7, 8, 17, 20, 21, 22, 24, 43, 0x41, 0x64])

@@ -8,6 +8,7 @@ STEADY_VALUES feeds 12, 20, 4, 8 mA and 5, 10 V, which the 16-bit standard forma
 from __future__ import annotations
 
 import pytest
+import yaml
 
 from emulators.bl20_4do import DoChange
 from emulators.bl20_gateway import (
@@ -36,6 +37,7 @@ from emulators.bl20_gateway import (
     ExcCode,
     GatewayError,
 )
+from emulators.station import DEFAULT_STATION_PATH, parse_station
 from tests.gateway.helpers import STEADY_VALUES, default_station, steady_gateway
 
 PACKED_DEFAULT = [16384, 0x7FFF, 0, 8192, 16384, 0x7FFF, 0, 0, 0, 0]
@@ -275,6 +277,20 @@ def test_unknown_signal_is_refused_and_unwired_contract_signals_ignored() -> Non
     gw = steady_gateway()
     with pytest.raises(GatewayError, match="unknown plant signal"):
         gw.feed(values={"lah9_leading_mA": 1.0}, at_s=200.0)
+    # a station that leaves LAV trailing unwired takes the plant's full set of signals
+    data = yaml.safe_load(DEFAULT_STATION_PATH.read_text(encoding="utf-8"))
+    lav_slot = next(
+        s
+        for s in data["slots"]
+        if any(c.get("signal") == "lav_trailing_V" for c in s.get("channels", []))
+    )
+    for c in lav_slot["channels"]:
+        if c.get("signal") == "lav_trailing_V":
+            c["signal"] = "off"
+    unwired = steady_gateway(station=parse_station(data, source="test-station"))
+    assert "lav_trailing_V" not in unwired.signals
+    unwired.feed(values=STEADY_VALUES, at_s=200.0)  # no error for the unwired signal
+    assert "lav_leading_V" in unwired.signals
 
 
 # (signal, value, raw word, channel diagnostic bits); raw per HARDWARE.md's formulas
