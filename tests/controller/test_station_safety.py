@@ -39,6 +39,11 @@ def test_wire_break_and_out_of_range_are_sensor_faults() -> None:
     # Above 20 mA the standard-format word saturates at 0x7FFF (= 20 mA): the module's
     # own diagnostic (group diagnostics) is what reports it, tested below.
     assert raw_mA(20.5) == 0x7FFF
+    over = image()
+    over[2] = raw_mA(20.5)
+    reading = decode_image(image=over, station=cfg.station, sensors=cfg.sensors)
+    assert reading.channels["lah2_leading"].status is ChannelStatus.OK  # the word alone
+    assert reading.channels["lah2_leading"].signal == pytest.approx(20.0)
 
 
 def test_status_word_and_group_diagnostics() -> None:

@@ -16,14 +16,10 @@ from controller.modbus_io import GatewayClient
 from controller.scaling import ChannelStatus
 from controller.station import StationReading, decode_image
 from tests.controller.fakes import EmulatedGateway
-from tests.controller.helpers import plant_config
+from tests.controller.helpers import lah_mA, plant_config
 
 # Process start-up and the module's 20 Hz input filter settling on a loaded machine.
 SETTLE_S = 15.0
-
-
-def lah_mA(beam: int) -> float:
-    return 4.0 + 16.0 * beam / 120
 
 
 @pytest.fixture
