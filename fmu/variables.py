@@ -335,8 +335,3 @@ def expand() -> list[ScalarVariable]:
     if duplicates:
         raise ValueError(f"duplicate FMU variable names: {sorted(duplicates)}")
     return result
-
-
-def by_name() -> dict[str, ScalarVariable]:
-    """Expanded variables keyed by name."""
-    return {v.name: v for v in expand()}

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from fmu.variables import MAX_OBJECTS, SHAPES
+from fmu.variables import MAX_OBJECTS, SHAPES, SURFACES
 from rig.yaml_source import Loc, YamlValidationError, load_yaml, validate
 
 PositiveS = Annotated[float, Field(gt=0.0)]
@@ -476,7 +476,7 @@ def plant_parameters(scenario: Scenario) -> dict[str, float | int | bool]:
     """The FMU parameters for the scenario's plant and sensors (docs/plant.md)."""
     plant = scenario.plant
     params: dict[str, float | int | bool] = {
-        "surface": 0 if plant.surface == "c1" else 1,
+        "surface": SURFACES[plant.surface],
         "c1_tau_s": plant.c1.tau_s,
         "c1_initial_speed_m_s": plant.c1.initial_speed_m_s,
         "c2_tau_s": plant.c2.tau_s,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from fmu.variables import SHAPES
+from fmu.variables import SHAPES, SURFACES
 from rig.signals import SIGNALS
 
 Value = float | int | bool
@@ -81,7 +81,7 @@ def example1() -> Setup:
     to slip: the step's initial acceleration (1.2 - 0.3) / 0.25 = 3.6 m/s2 exceeds
     mu_s g = 0.25 * 9.81 = 2.45 m/s2."""
     params: dict[str, Value] = {
-        "surface": 0,
+        "surface": SURFACES["c1"],
         "c1_tau_s": 0.25,
         "c1_initial_speed_m_s": 0.3,
         "n_objects": 1,
@@ -100,7 +100,7 @@ def example1() -> Setup:
 
 def _platform_params(x0_m: float, *, broiler: bool) -> dict[str, Value]:
     params: dict[str, Value] = {
-        "surface": 1,
+        "surface": SURFACES["platform"],
         "platform_mass_kg": TABLE_V["m_p_kg"],
         "platform_damping_N_s_m": TABLE_V["c_N_s_m"],
         "platform_spring_N_m": TABLE_V["k_N_m"],
@@ -159,7 +159,7 @@ def example3(c1_speed_m_s: float = 0.3) -> Setup:
     speed and the drum turning one finger pitch per second (the closed loop is the
     controller's job; this set-up exercises the transfer)."""
     params: dict[str, Value] = {
-        "surface": 0,
+        "surface": SURFACES["c1"],
         "c1_initial_speed_m_s": c1_speed_m_s,
         "c2_initial_speed_m_s": 0.6,
         "c1_end_m": 2.5,

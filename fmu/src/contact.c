@@ -19,7 +19,7 @@ double object_top_m(const Object *o, double u_m) {
         /* right triangle, vertical face at the front, hypotenuse rising rear to front */
         return height * s;
     case SHAPE_BROILER: {
-        /* a body ellipse over the rear 85 % and a head circle at the front, the head
+        /* a body ellipse over the rear 84 % and a head circle at the front, the head
          * the highest point: a coarse side view of a standing broiler */
         const double body_c = 0.42, body_a = 0.42;
         const double head_c = 0.86, head_a = 0.14;
