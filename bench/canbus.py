@@ -2,7 +2,7 @@
 RPDO -> TPDO round trip through a drive emulator, beside python-can's in-process
 virtual bus as the baseline, all in the same run.
 
-    python bench/canbus.py            # about 40 s on the 2-core rig machine, bounded < 90 s
+    python bench/canbus.py            # about 21 s on the 2-core rig machine, bounded < 90 s
 
 Goals (issue 4): one-way p99 < 0.5 ms through the hub, round trip p99 < 1.5 ms.
 One-way latency is measured across processes: the sender writes time.monotonic_ns()
