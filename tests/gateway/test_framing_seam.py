@@ -1,6 +1,10 @@
 """Why Bl20FramingSeam exists: the same byte streams against bare pymodbus 3.16 and the
 emulator. If a pymodbus upgrade fixes a misbehaviour, the "bare" half of a case fails:
-re-check the seam then (emulators/bl20/modbus_server.py, Bl20FramingSeam)."""
+re-check the seam then (emulators/bl20/modbus_server.py, Bl20FramingSeam).
+
+pymodbus 3.16.3 fixed three of the four (pipelined requests, the exception function byte,
+the exception code of an illegal count): their bare answers now equal the emulator's. The
+malformed MBAP header still leaves bare pymodbus stuck."""
 
 from __future__ import annotations
 
@@ -51,7 +55,9 @@ CASES = {
     # name: (bytes sent, bare pymodbus answer, emulator answer, emulator closes)
     "pipelined": (
         read(1) + read(2) + read(3),
-        bytes.fromhex("000100000005010302") + struct.pack(">H", 16384),  # only the first
+        b"".join(
+            struct.pack(">HHHBBBH", t, 0, 5, 1, 3, 2, 16384) for t in (1, 2, 3)
+        ),  # 3.16.2 answered only the first; 3.16.3 answers all three
         b"".join(
             struct.pack(">HHHBBBH", t, 0, 5, 1, 3, 2, 16384) for t in (1, 2, 3)
         ),  # all three, in order (register 0 = 12 mA = 16384)
@@ -65,13 +71,13 @@ CASES = {
     ),
     "unknown function code": (
         struct.pack(">HHHBB", 1, 0, 2, 1, 0x41),
-        bytes.fromhex("00010000000301" + "8001"),  # function byte 0x80
+        bytes.fromhex("00010000000301" + "c101"),  # 3.16.2: function byte 0x80
         bytes.fromhex("00010000000301" + "c101"),  # 0x41 | 0x80, exception 01
         False,
     ),
     "illegal count": (
         read(1, count=0),
-        bytes.fromhex("00010000000301" + "8001"),  # 0x80, exception 01
+        bytes.fromhex("00010000000301" + "8303"),  # 3.16.2: 0x80, exception 01
         bytes.fromhex("00010000000301" + "8303"),  # 0x83, exception 03
         False,
     ),
