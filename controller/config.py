@@ -3,8 +3,9 @@
 One frozen model tree, :class:`ControllerConfig`.  Every field carries its unit in its
 name and a default where the paper or the data sheets give one; docs/controller.md lists
 them all.  Between the rig and the real plant only the endpoints differ (gateway host and
-port, CAN interface and channel): :func:`with_endpoints` derives the rig's variant at run
-time and :func:`endpoint_free` gives the part that must be identical.
+port, CAN interface and channel, and the ``clock:`` section, which the rig's virtual time
+sets): :func:`with_endpoints` derives the rig's variant at run time and
+:func:`endpoint_free` gives the part that must be identical.
 
 Errors: :func:`load_config` raises :class:`~controller.errors.ConfigError` whose message
 names the file, the line (from the YAML parser's node marks) and the dotted field.
@@ -320,6 +321,32 @@ class SafetyConfig(_Frozen):
     max_consecutive_overruns: int = Field(default=10, ge=1)
 
 
+class ClockKind(enum.StrEnum):
+    """Where the controller's time comes from."""
+
+    MONOTONIC = "monotonic"
+    SERVED = "served"
+
+
+class ClockConfig(_Frozen):
+    """The controller's clock: ``monotonic`` in production; ``served`` is the rig's
+    virtual time (docs/virtual-time.md), a time service on ``host``:``port`` that the
+    rig writes into the config, like the endpoints."""
+
+    kind: ClockKind = ClockKind.MONOTONIC
+    host: str = Field(default="127.0.0.1", min_length=1)
+    port: int | None = Field(default=None, ge=1, le=65535)
+    connect_timeout_s: PositiveS = 5.0
+
+    @model_validator(mode="after")
+    def _served_has_a_port(self) -> Self:
+        if self.kind is ClockKind.SERVED and self.port is None:
+            raise ValueError(
+                "kind served needs port (the rig's time service); production uses kind monotonic"
+            )
+        return self
+
+
 class LogConfig(_Frozen):
     """The JSON lines event log (``path`` null: standard error)."""
 
@@ -338,6 +365,7 @@ class ControllerConfig(_Frozen):
     drives: DrivesConfig = DrivesConfig()
     safety: SafetyConfig = SafetyConfig()
     log: LogConfig = LogConfig()
+    clock: ClockConfig = ClockConfig()
 
 
 def _line_map(
@@ -422,17 +450,22 @@ def load_config(path: str | Path) -> ControllerConfig:
     return parse_config(text, source=str(file))
 
 
-ENDPOINT_FIELDS: dict[str, tuple[str, ...]] = {
+ENDPOINT_FIELDS: dict[str, tuple[str, ...] | None] = {
     "gateway": ("host", "port"),
     "can": ("interface", "channel", "bitrate", "options"),
+    "clock": None,
 }
-"""The fields that may differ between the rig and the plant (docs/architecture.md)."""
+"""The fields that may differ between the rig and the plant (docs/architecture.md); None
+is a whole section (the clock: the rig's virtual time serves it)."""
 
 
 def endpoint_free(config: ControllerConfig) -> dict[str, Any]:
     """The config as a plain dict without the endpoint fields (what must not differ)."""
     data = config.model_dump(mode="json")
     for section, fields in ENDPOINT_FIELDS.items():
+        if fields is None:
+            data.pop(section, None)
+            continue
         for field in fields:
             data[section].pop(field, None)
     return data
@@ -447,8 +480,10 @@ def with_endpoints(
     can_channel: str,
     can_bitrate: int | None = None,
     can_options: dict[str, str | int | float] | None = None,
+    clock: ClockConfig | None = None,
 ) -> ControllerConfig:
-    """The same config pointed at other endpoints (e.g. the rig: 127.0.0.1, socketcand).
+    """The same config pointed at other endpoints (e.g. the rig: 127.0.0.1, socketcand)
+    and, with ``clock``, another clock (the rig's virtual time; None keeps the config's).
 
     The result is re-validated.
 
@@ -463,6 +498,8 @@ def with_endpoints(
         bitrate=can_bitrate,
         options=dict(can_options or {}),
     )
+    if clock is not None:
+        data["clock"] = clock.model_dump(mode="json")
     try:
         return ControllerConfig.model_validate(data)
     except ValidationError as exc:

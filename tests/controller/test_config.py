@@ -9,6 +9,8 @@ from pydantic import BaseModel
 
 from controller.config import (
     PACKAGED_PLANT_CONFIG,
+    ClockConfig,
+    ClockKind,
     ControllerConfig,
     endpoint_free,
     load_config,
@@ -135,3 +137,55 @@ def test_every_config_field_is_documented() -> None:
         if f"`{'.'.join(parts)}`" not in doc:
             missing.append(path)
     assert missing == []
+
+
+def test_clock_defaults_to_monotonic() -> None:
+    cfg = load_config(PACKAGED_PLANT_CONFIG)
+    assert cfg.clock.kind is ClockKind.MONOTONIC
+    assert cfg.clock.port is None
+
+
+def test_a_served_clock_without_port_names_file_and_line(tmp_path: Path) -> None:
+    text = PACKAGED_PLANT_CONFIG.read_text() + "clock:\n  kind: served\n  host: 127.0.0.1\n"
+    path = tmp_path / "served.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    message = str(info.value)
+    assert f"{path}:{line_of(text, 'clock:')}: clock:" in message
+    assert "kind served needs port" in message
+
+
+def test_a_served_clock_with_its_port_is_valid() -> None:
+    text = PACKAGED_PLANT_CONFIG.read_text() + "clock: {kind: served, port: 40123}\n"
+    cfg = parse_config(text, source="served.yaml")
+    assert (cfg.clock.kind, cfg.clock.host, cfg.clock.port) == (
+        ClockKind.SERVED,
+        "127.0.0.1",
+        40123,
+    )
+
+
+def test_the_clock_is_an_endpoint_section() -> None:
+    plant = load_config(PACKAGED_PLANT_CONFIG)
+    served = ClockConfig(kind=ClockKind.SERVED, port=40123)
+    rig = with_endpoints(
+        plant,
+        gateway_host="127.0.0.1",
+        gateway_port=15020,
+        can_interface="socketcand",
+        can_channel="can0",
+        clock=served,
+    )
+    assert rig.clock == served
+    assert "clock" not in endpoint_free(rig)
+    assert endpoint_free(rig) == endpoint_free(plant)
+    # None keeps the config's clock
+    again = with_endpoints(
+        rig,
+        gateway_host="127.0.0.1",
+        gateway_port=15021,
+        can_interface="socketcand",
+        can_channel="can0",
+    )
+    assert again.clock == served
