@@ -1,7 +1,16 @@
 """Each scenario file here is a pytest test (one per variant), its expectations the
-assertions: `pytest scenarios/` runs the shipped suite, `-n 2` in parallel (every run
-binds free ports on 127.0.0.1, so runs do not interfere). Run folders with the report
-of each go to out/scenarios/<name> (``--scenario-out`` to change)."""
+assertions: `pytest scenarios/` runs the shipped suite. Run folders with the report of
+each go to out/scenarios/<time>/<name> (``--scenario-out`` to change).
+
+``--scenario-time`` picks who keeps time (docs/virtual-time.md):
+
+- ``ci`` (the default): every scenario in virtual time (deterministic verdicts, no
+  margins for a loaded machine), plus :data:`REAL_TIME_SUBSET` in real time, which
+  guards the real-time path; real-time runs need a core each for the rig and the
+  controller, so run them one at a time (``-p no:xdist``, as ci/check does);
+- ``virtual`` or ``real``: every scenario in that mode.
+
+The test ids carry the mode: ``example3_singulation[virtual]``."""
 
 from __future__ import annotations
 
@@ -13,6 +22,12 @@ import pytest
 
 from rig.cli.execute import Outcome, execute, format_table
 from rig.plan.plan import RunPlan, load_plans
+from rig.plan.scenario import TimeMode
+
+REAL_TIME_SUBSET = frozenset({"example3_singulation", "can_silence", "modbus_delay"})
+"""Run in real time too by default: the paper's singulation run (the real-time factor and
+the controller's own timing), a CAN fault and a Modbus fault (their timeouts on the wall
+clock)."""
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -20,6 +35,12 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         "--scenario-out",
         default="out/scenarios",
         help="folder for the scenario runs' files (default out/scenarios)",
+    )
+    parser.addoption(
+        "--scenario-time",
+        choices=("ci", "virtual", "real"),
+        default="ci",
+        help="ci: all in virtual time plus a real-time subset (default); or all in one mode",
     )
 
 
@@ -31,8 +52,18 @@ def pytest_collect_file(parent: pytest.Collector, file_path: Path) -> pytest.Col
 
 class ScenarioFile(pytest.File):
     def collect(self) -> Iterator[pytest.Item]:
+        choice = self.config.getoption("--scenario-time")
         for plan in load_plans(self.path):
-            yield ScenarioItem.from_parent(self, name=plan.name, plan=plan)
+            modes = {
+                "virtual": [TimeMode.VIRTUAL],
+                "real": [TimeMode.REAL],
+                "ci": [TimeMode.VIRTUAL]
+                + ([TimeMode.REAL] if plan.name in REAL_TIME_SUBSET else []),
+            }[choice]
+            for mode in modes:
+                yield ScenarioItem.from_parent(
+                    self, name=f"{plan.name}[{mode.value}]", plan=plan.with_time(mode)
+                )
 
 
 class ScenarioFailedError(AssertionError):
@@ -46,7 +77,7 @@ class ScenarioItem(pytest.Item):
         self.outcome: Outcome | None = None
 
     def runtest(self) -> None:
-        out = Path(self.config.getoption("--scenario-out")) / self.plan.name
+        out = Path(self.config.getoption("--scenario-out")) / self.plan.time.value / self.plan.name
         self.outcome = execute(self.plan, out=out, progress=False)
         if not self.outcome.passed:
             raise ScenarioFailedError(format_table(self.outcome))

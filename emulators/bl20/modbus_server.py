@@ -188,6 +188,16 @@ def parse_request(pdu: bytes) -> _Request:
     )
 
 
+@dataclass
+class ConnectionTraffic:
+    """Bytes read from and written to one client connection, and whether it is closed
+    (virtual time's ledger, docs/virtual-time.md)."""
+
+    received_bytes: int = 0
+    sent_bytes: int = 0
+    closed: bool = False
+
+
 class Bl20ModbusServer:
     """A BL20-PG-EN station served over Modbus TCP on ``host``:``port`` (0 = a free port).
 
@@ -195,6 +205,9 @@ class Bl20ModbusServer:
     called before each request is answered. ``recorder(event)``: called with every
     :class:`ModbusEvent`.
     ``faults``: the run-time protocol faults (a fresh :class:`ProtocolFaults` if None).
+    ``response_time_s``: how long after reading a request the answer is sent (0: at
+    once; virtual time models the station's response time with it).
+    :attr:`traffic` counts the bytes of every client connection, keyed ``host:port``.
     Use ``async with`` or :meth:`start` / :meth:`stop`; everything runs in the caller's
     event loop.
     """
@@ -209,7 +222,12 @@ class Bl20ModbusServer:
         before_request: Callable[[float], None] | None = None,
         recorder: Callable[[ModbusEvent], None] | None = None,
         faults: ProtocolFaults | None = None,
+        response_time_s: float = 0.0,
     ) -> None:
+        if response_time_s < 0.0:
+            raise ModbusServerError(f"response time must be >= 0 s, got {response_time_s}")
+        self.response_time_s = response_time_s
+        self.traffic: dict[str, ConnectionTraffic] = {}
         self.gateway = gateway
         self.clock = clock
         self.host = host
@@ -410,6 +428,10 @@ class Bl20FramingSeam(ModbusProtocol):
     - ``ModbusProtocol`` silently discards its buffer when more than 264 bytes are
       pending; here the buffer holds any number of pipelined frames.
 
+    pymodbus 3.16.3 answers the first, third and fourth of these right (the pipelined,
+    unknown-function and illegal-count cases of tests/gateway/test_framing_seam.py); the
+    seam stays, for the malformed header, the buffer limit and everything below.
+
     It also enforces the connection limit (8 [V]), the connection timeout (0x1131), the
     unit-id filter and the protocol faults, and records every event.
     """
@@ -435,6 +457,7 @@ class Bl20FramingSeam(ModbusProtocol):
         self._drain_task: asyncio.Task[None] | None = None
         self._idle_timer: asyncio.TimerHandle | None = None
         self._framer = FramerSocket(DecodePDU(True))
+        self.traffic = ConnectionTraffic()  # replaced by the owner's at connect
         self._lost: asyncio.Future[None] = asyncio.get_running_loop().create_future()
         owner._closing.add(self._lost)
         self._lost.add_done_callback(owner._closing.discard)
@@ -448,6 +471,10 @@ class Bl20FramingSeam(ModbusProtocol):
         """A socket was accepted: admit it or refuse it (reset) at once."""
         peer = self.transport.get_extra_info("peername")
         self.client = f"{peer[0]}:{peer[1]}" if peer else "?"
+        # keyed by the client's address: a later connection from the same port goes on
+        # counting (as the client's own counts do) and is open again
+        self.traffic = self.owner.traffic.setdefault(self.client, ConnectionTraffic())
+        self.traffic.closed = False
         now_s = self.owner.clock.now_s()
         if not self.owner._admit(self):
             self.owner.record(
@@ -459,6 +486,7 @@ class Bl20FramingSeam(ModbusProtocol):
                 )
             )
             self._dropped = True
+            self.traffic.closed = True
             self._abort_transport()
             return
         self._admitted = True
@@ -483,6 +511,7 @@ class Bl20FramingSeam(ModbusProtocol):
 
     def data_received(self, data: bytes) -> None:
         """asyncio: bytes arrived. Frame every complete ADU and answer it, in order."""
+        self.traffic.received_bytes += len(data)
         if self._dropped:
             return
         buffer = self._buffer
@@ -564,13 +593,14 @@ class Bl20FramingSeam(ModbusProtocol):
         )
         if dropped:
             return
-        if state.delay_s > 0.0 or self._queue:
+        delay_s = state.delay_s + owner.response_time_s
+        if delay_s > 0.0 or self._queue:
             loop = asyncio.get_running_loop()
-            self._queue.append((loop.time() + state.delay_s, frame))
+            self._queue.append((loop.time() + delay_s, frame))
             if self._drain_task is None:
                 self._drain_task = loop.create_task(self._drain())
         else:
-            self._tcp().write(frame)
+            self._write(frame)
 
     def _execute(self, request: _Request) -> tuple[ModbusPDU, tuple[int, ...]]:
         gateway = self.owner.gateway
@@ -630,7 +660,7 @@ class Bl20FramingSeam(ModbusProtocol):
                 self._queue.popleft()
                 if self._dropped or self.transport is None:
                     return
-                self._tcp().write(frame)
+                self._write(frame)
         finally:
             self._drain_task = None
 
@@ -644,6 +674,10 @@ class Bl20FramingSeam(ModbusProtocol):
             self._idle_timer = asyncio.get_running_loop().call_later(
                 timeout_s, lambda: self.drop(reason="connection timeout 0x1131", abort=False)
             )
+
+    def _write(self, frame: bytes) -> None:
+        self._tcp().write(frame)
+        self.traffic.sent_bytes += len(frame)
 
     def _tcp(self) -> asyncio.Transport:
         return cast(asyncio.Transport, self.transport)
@@ -664,6 +698,7 @@ class Bl20FramingSeam(ModbusProtocol):
 
     def _teardown(self, *, reason: str, kind: str | None = "disconnect") -> None:
         self._dropped = True
+        self.traffic.closed = True
         if self._idle_timer is not None:
             self._idle_timer.cancel()
             self._idle_timer = None

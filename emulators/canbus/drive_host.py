@@ -46,6 +46,16 @@ class DriveHost:
         self._notifier: can.Notifier | None = None
         self._ticker: asyncio.Task[None] | None = None
         self.tick_overruns = 0
+        self.frames_taken = 0
+
+    @property
+    def frames_sent(self) -> int:
+        """Frames the drives have handed to the bus so far (virtual time's ledger)."""
+        return self.network.frames_sent if isinstance(self.network, _CountingNetwork) else 0
+
+    def _count_taken(self, msg: can.Message) -> None:
+        del msg
+        self.frames_taken += 1
 
     async def start(self) -> None:
         """Connect, attach and boot the drives, start ticking.
@@ -59,9 +69,11 @@ class DriveHost:
             bus = await asyncio.to_thread(self.bus_url.open_bus)
         except (OSError, can.CanError) as exc:
             raise DriveError(f"cannot join the CAN bus {self.bus_url}: {exc}") from exc
-        network = canopen.Network(bus)
+        network = _CountingNetwork(bus)
         self.network = network
         self._notifier = can.Notifier(bus, network.listeners, 0.1, loop=asyncio.get_running_loop())
+        # added last: a frame is counted once every other listener has had it
+        self._notifier.add_listener(self._count_taken)
         network.notifier = self._notifier
         for drive in self.drives:
             drive.attach(network)
@@ -108,6 +120,18 @@ class DriveHost:
             self.network.bus.shutdown()
             self.network.bus = None
         self.network = None
+
+
+class _CountingNetwork(canopen.Network):
+    """A canopen network that counts the frames it sends."""
+
+    def __init__(self, bus: can.BusABC) -> None:
+        super().__init__(bus)
+        self.frames_sent = 0
+
+    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+        super().send_message(can_id, data, remote)
+        self.frames_sent += 1
 
 
 def _log_ticker_death(task: asyncio.Task[None]) -> None:

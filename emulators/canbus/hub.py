@@ -30,10 +30,13 @@ Frames pass :class:`emulators.canbus.bus_faults.BusFaults` and are handed to eve
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
+import dataclasses
 import heapq
 import itertools
 import logging
+import math
 import re
 import socket
 from collections.abc import Callable
@@ -205,6 +208,20 @@ def parse_send(arguments: list[str]) -> tuple[int, bool, bytes]:
     return can_id, extended, bytes(data)
 
 
+BASE_FRAME_OVERHEAD_BITS = 47
+"""A CAN 2.0A data frame without its data: SOF 1, identifier 11, RTR 1, IDE 1, r0 1,
+DLC 4, CRC 15, CRC delimiter 1, ACK slot and delimiter 2, end of frame 7, plus the
+3-bit intermission before the next frame (bit stuffing not counted)."""
+EXTENDED_FRAME_OVERHEAD_BITS = 67
+"""The same for a CAN 2.0B frame: 18 more identifier bits, SRR and IDE in place of one."""
+
+
+def frame_duration_s(*, dlc: int, extended: bool, bitrate: int) -> float:
+    """How long one data frame of ``dlc`` bytes holds the bus at ``bitrate`` bit/s."""
+    overhead = EXTENDED_FRAME_OVERHEAD_BITS if extended else BASE_FRAME_OVERHEAD_BITS
+    return (overhead + 8 * dlc) / bitrate
+
+
 def format_frame(*, can_id: int, extended: bool, data: bytes, at_s: float) -> bytes:
     """``< frame ID SEC.USEC DATA >`` as socketcand writes it.
 
@@ -230,28 +247,57 @@ class _Client:
     handshake with ``CanError: Expected '< ok >'``. The hub therefore holds frames for a
     client that has just entered raw mode for ``join_settle_s`` and then flushes them in
     order; nothing is lost, the first frames arrive late by at most that time.
+
+    A client can also be *gated* (virtual time, docs/virtual-time.md): its frames are
+    held until :meth:`CanHub.release_gated`. ``frames_received`` and ``frames_written``
+    count the frames read from and written to its socket (the time master's ledger).
     """
 
     def __init__(self, *, name: str, writer: asyncio.StreamWriter) -> None:
         self.name = name
         self.writer = writer
         self.phase = _Phase.AWAIT_OPEN
-        self.held: list[bytes] | None = None
+        self.held: list[bytes] = []
+        self.held_frames = 0
+        self.joining = False
+        self.gated = False
         self.closed = False
         self.timed_out = False
+        self.frames_received = 0
+        self.frames_written = 0
 
-    def write(self, payload: bytes) -> None:
+    def write(self, payload: bytes, *, frame: bool = True) -> None:
+        """Write (or hold) one payload; ``frame``: it is a CAN frame (counted)."""
         if self.closed:
             return
-        if self.held is not None:
+        if self.joining or self.gated:
             self.held.append(payload)
+            self.held_frames += frame
         else:
             self.writer.write(payload)
+            self.frames_written += frame
 
     def release(self) -> None:
-        held, self.held = self.held, None
-        if held and not self.closed:
+        """Write what is held, unless the client is still joining or gated."""
+        if self.joining or self.gated or self.closed:
+            return
+        held, self.held = self.held, []
+        if held:
             self.writer.write(b"".join(held))
+            self.frames_written += self.held_frames
+        self.held_frames = 0
+
+    def joined(self) -> None:
+        self.joining = False
+        self.release()
+
+    def release_gated(self) -> None:
+        """Write what a gated client holds (it stays gated)."""
+        gated, self.gated = self.gated, False
+        try:
+            self.release()
+        finally:
+            self.gated = gated
 
     def backlog_bytes(self) -> int:
         return self.writer.transport.get_write_buffer_size()
@@ -278,6 +324,12 @@ class CanHub:
         self._delay_timer: asyncio.TimerHandle | None = None
         self._sequence = itertools.count()
         self._port = 0
+        self._gate: Callable[[str], bool] | None = None
+        self._known: dict[str, _Client] = {}  # every client ever connected (the ledger)
+        self._wire_bitrate: int | None = None
+        self._wire: collections.deque[CanFrame] = collections.deque()
+        self._wire_timer: asyncio.TimerHandle | None = None
+        self._bus_free_at_s = -math.inf
 
     async def start(self) -> None:
         """Listen on ``config.host:config.port``.
@@ -311,6 +363,47 @@ class CanHub:
         """Names (``host:port``) of the clients connected now."""
         return list(self._clients)
 
+    def model_wire(self, *, bitrate: int) -> None:
+        """Put every frame on the bus for its duration at ``bitrate`` (virtual time):
+        frames queue behind each other and reach the other clients when their last bit
+        is on the wire (:func:`frame_duration_s`)."""
+        if bitrate <= 0:
+            raise CanHubError(f"bit rate must be > 0 bit/s, got {bitrate}")
+        self._wire_bitrate = bitrate
+
+    def gate(self, predicate: Callable[[str], bool]) -> None:
+        """Hold the frames of every client that enters raw mode from now on and for which
+        ``predicate(name)`` is true, until :meth:`release_gated` (virtual time)."""
+        self._gate = predicate
+
+    def gated_frames_held(self) -> int:
+        """Frames held for gated clients."""
+        return sum(c.held_frames for c in self._clients.values() if c.gated)
+
+    def gated_frames_written(self) -> int:
+        """Frames written so far to gated clients (those gone included)."""
+        return sum(c.frames_written for c in self._known.values() if c.gated)
+
+    def release_gated(self) -> None:
+        """Write the frames held for gated clients."""
+        for client in list(self._clients.values()):
+            if client.gated:
+                client.release_gated()
+
+    def frames_received_from(self, name: str) -> int:
+        """Frames read from the client ``name`` so far (0 if never seen)."""
+        client = self._known.get(name)
+        return client.frames_received if client is not None else 0
+
+    def frames_written_to(self, name: str) -> int:
+        """Frames written to the client ``name`` so far (0 if never seen)."""
+        client = self._known.get(name)
+        return client.frames_written if client is not None else 0
+
+    def frames_received_from_gated(self) -> int:
+        """Frames read so far from gated clients (those gone included)."""
+        return sum(c.frames_received for c in self._known.values() if c.gated)
+
     def add_tap(self, tap: FrameTap) -> None:
         """Call ``tap(frame)`` for every frame as it goes onto the bus."""
         self._taps.append(tap)
@@ -335,11 +428,14 @@ class CanHub:
         payload = f"< error {CAN_ERR_BUSOFF:08X} {now_s:.6f} >".encode("ascii")
         for client in self._clients.values():
             if client.phase is _Phase.RAW:
-                client.write(payload)
+                client.write(payload, frame=False)
         self._tap(error)
 
     async def close(self) -> None:
         """Stop listening, disconnect every client and wait for their tasks to end."""
+        if self._wire_timer is not None:
+            self._wire_timer.cancel()
+            self._wire_timer = None
         if self._delay_timer is not None:
             self._delay_timer.cancel()
             self._delay_timer = None
@@ -372,6 +468,7 @@ class CanHub:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.config.send_buffer_bytes)
         client = _Client(name=name, writer=writer)
         self._clients[name] = client
+        self._known[name] = client
         self.stats.clients_connected += 1
         buffer = ""
         handshake = asyncio.get_running_loop().call_later(
@@ -480,8 +577,9 @@ class CanHub:
             elif verb == "rawmode" and client.phase is _Phase.AWAIT_MODE and not arguments:
                 client.phase = _Phase.RAW
                 client.writer.write(b"< ok >")
-                client.held = []
-                asyncio.get_running_loop().call_later(self.config.join_settle_s, client.release)
+                client.joining = True
+                client.gated = self._gate is not None and self._gate(client.name)
+                asyncio.get_running_loop().call_later(self.config.join_settle_s, client.joined)
             elif verb == "echo" and not arguments:
                 client.writer.write(b"< echo >")
             else:
@@ -496,6 +594,7 @@ class CanHub:
         self, sender: _Client, *, can_id: int, extended: bool, data: bytes, now_s: float
     ) -> None:
         self.stats.frames_received += 1
+        sender.frames_received += 1
         frame = CanFrame(
             can_id=can_id,
             data=data,
@@ -550,6 +649,32 @@ class CanHub:
         self._arm_delay_timer()
 
     def _deliver(self, frame: CanFrame) -> None:
+        """Onto the bus: at once, or (a modelled wire) after the frames ahead of it and
+        its own duration."""
+        if self._wire_bitrate is None:
+            self._transmit(frame)
+            return
+        start_s = max(self.clock.now_s(), self._bus_free_at_s)
+        self._bus_free_at_s = start_s + frame_duration_s(
+            dlc=len(frame.data), extended=frame.is_extended_id, bitrate=self._wire_bitrate
+        )
+        self._wire.append(dataclasses.replace(frame, delivered_at_s=self._bus_free_at_s))
+        if self._wire_timer is None:
+            self._arm_wire_timer()
+
+    def _arm_wire_timer(self) -> None:
+        self._wire_timer = None
+        if self._wire:
+            wait_s = max(0.0, self._wire[0].delivered_at_s - self.clock.now_s())
+            self._wire_timer = asyncio.get_running_loop().call_later(wait_s, self._wire_done)
+
+    def _wire_done(self) -> None:
+        now_s = self.clock.now_s()
+        while self._wire and self._wire[0].delivered_at_s <= now_s + 1e-12:
+            self._transmit(self._wire.popleft())
+        self._arm_wire_timer()
+
+    def _transmit(self, frame: CanFrame) -> None:
         payload = format_frame(
             can_id=frame.can_id,
             extended=frame.is_extended_id,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,7 +13,7 @@ from rig.evaluate.measurements import Judgement
 from rig.plan.plan import RunPlan
 from rig.report import text
 from rig.report.pages import RunSummary, write_run_report
-from rig.run.runner import RunResult, run_plan
+from rig.run.runner import RunResult, run_plan_blocking
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -53,7 +52,7 @@ def execute(plan: RunPlan, *, out: Path, progress: bool = True) -> Outcome:
     result: RunResult | None = None
     error: str | None = None
     try:
-        result = asyncio.run(run_plan(plan, out=out, progress=progress))
+        result = run_plan_blocking(plan, out=out, progress=progress)
     except RigError as exc:
         error = str(exc)
     except KeyboardInterrupt:

@@ -12,12 +12,24 @@ from rig.cli.execute import execute, format_table
 from rig.evaluate.evaluate import evaluate, write_metrics
 from rig.evaluate.loaded import RunNotStartedError
 from rig.plan.plan import RunPlan, load_plans
+from rig.plan.scenario import TimeMode
 from rig.plan.yaml_source import YamlValidationError
 from rig.report.pages import RunSummary, write_junit, write_run_report, write_suite_report
 
 
+def _add_time(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--time",
+        type=TimeMode,
+        choices=list(TimeMode),
+        default=None,
+        help="who keeps time: real (the wall clock) or virtual (the rig, deterministic, "
+        "faster than real time; docs/virtual-time.md); default: each scenario's `time`",
+    )
+
+
 def register(subparsers: Any) -> None:
-    run = subparsers.add_parser("run", help="run one scenario closed loop in real time")
+    run = subparsers.add_parser("run", help="run one scenario closed loop")
     run.add_argument("scenario", type=Path, help="scenario YAML (docs/scenarios.md)")
     run.add_argument(
         "--out",
@@ -26,11 +38,13 @@ def register(subparsers: Any) -> None:
         help="folder for the run's files (default out/runs/<scenario name>)",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_time(run)
     run.set_defaults(func=run_one)
     fat = subparsers.add_parser("fat", help="run every scenario of a suite (folder)")
     fat.add_argument("suite", type=Path)
     fat.add_argument("--out", type=Path, required=True)
     fat.add_argument("--no-progress", action="store_true")
+    _add_time(fat)
     fat.set_defaults(func=run_suite)
     report = subparsers.add_parser("report", help="rebuild report.html from recorded files")
     report.add_argument("folder", type=Path, help="a run folder or a suite folder")
@@ -38,7 +52,7 @@ def register(subparsers: Any) -> None:
 
 
 def run_one(args: argparse.Namespace) -> int:
-    plans = load_plans(args.scenario)
+    plans = [p.with_time(args.time) for p in load_plans(args.scenario)]
     failed = 0
     for plan in plans:
         # one run: --out is its folder; variants: one sub-folder each
@@ -47,7 +61,10 @@ def run_one(args: argparse.Namespace) -> int:
         else:
             out = args.out if len(plans) == 1 else args.out / plan.name
         duration_s = plan.scenario.duration_s
-        print(f"running {plan.name} ({duration_s:g} s) -> {out}", file=sys.stderr)
+        print(
+            f"running {plan.name} ({duration_s:g} s, {plan.time.value} time) -> {out}",
+            file=sys.stderr,
+        )
         outcome = execute(plan, out=out, progress=not args.no_progress)
         print(format_table(outcome))
         if (out / "report.html").is_file():
@@ -66,7 +83,7 @@ def scenario_files(suite: Path) -> list[Path]:
 
 
 def run_suite(args: argparse.Namespace) -> int:
-    plans = compile_suite(args.suite)
+    plans = [p.with_time(args.time) for p in compile_suite(args.suite)]
     args.out.mkdir(parents=True, exist_ok=True)
     summaries: list[RunSummary] = []
     for i, plan in enumerate(plans, start=1):

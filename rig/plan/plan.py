@@ -12,6 +12,7 @@ it back with :meth:`RunPlan.read`.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -31,6 +32,7 @@ from rig.plan.scenario import (
     CycleTime,
     NoFalseSlipAlarm,
     Scenario,
+    TimeMode,
     deep_merge,
     load_scenario_sources,
 )
@@ -79,6 +81,17 @@ class RunPlan:
     @property
     def name(self) -> str:
         return self.scenario.name
+
+    @property
+    def time(self) -> TimeMode:
+        """Who keeps time in this run (the scenario's ``time``, or the command line's)."""
+        return self.scenario.time
+
+    def with_time(self, mode: TimeMode | None) -> RunPlan:
+        """The same plan in ``mode`` (None: as it is): the command line's ``--time``."""
+        if mode is None or mode is self.scenario.time:
+            return self
+        return dataclasses.replace(self, scenario=self.scenario.model_copy(update={"time": mode}))
 
     @property
     def faults(self) -> tuple[Fault, ...]:

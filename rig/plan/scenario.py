@@ -7,6 +7,8 @@ validates it with errors that name the file, the line and the field.
 
 from __future__ import annotations
 
+import enum
+
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -203,6 +205,21 @@ Expectation = Annotated[
 ]
 
 
+class TimeMode(enum.StrEnum):
+    """Who keeps time in a run (docs/virtual-time.md)."""
+
+    REAL = "real"  # the wall clock: every participant runs as fast as the host lets it
+    VIRTUAL = "virtual"  # the rig is the time master: deterministic, faster than real time
+
+
+class VirtualTimeSpec(StrictModel):
+    """The wire's latencies modelled in virtual time (docs/virtual-time.md gives the
+    source of each default). ``can_bitrate`` None: the controller's configured bit rate."""
+
+    gateway_response_time_s: NonNegative = 0.001
+    can_bitrate: Annotated[int, Field(gt=0)] | None = None
+
+
 class Scenario(StrictModel):
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
@@ -212,6 +229,9 @@ class Scenario(StrictModel):
     # that the controller's estimators start from a still scene, as on a line that has
     # been running (a real release, such as Example 2's, starts from rest too)
     settle_s: NonNegative = 0.5
+    # who keeps time (the command line's --time wins)
+    time: TimeMode = TimeMode.REAL
+    virtual_time: VirtualTimeSpec = VirtualTimeSpec()
     plant: PlantSpec = PlantSpec()
     sensors: SensorsSpec = SensorsSpec()
     # a station YAML relative to the scenario file; None: emulators/bl20/stations/default.yaml

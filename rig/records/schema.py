@@ -345,6 +345,10 @@ class RunInfo:
     health: dict[str, float | int] = field(default_factory=dict)
     drive_tick_overruns: int | None = None
     hub: dict[str, int] = field(default_factory=dict)
+    time: str = "real"  # who kept time: "real" or "virtual" (docs/virtual-time.md)
+    wall_s: float | None = None  # wall seconds of the run phase
+    real_time_factor: float | None = None  # plant seconds per wall second of the run phase
+    virtual_time: dict[str, int] = field(default_factory=dict)  # grants and syncs
 
     def write(self, folder: Path) -> None:
         partial = Path(folder) / (RUN_FILE + ".partial")

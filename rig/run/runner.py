@@ -37,7 +37,7 @@ import yaml
 from common.clock import Clock, MonotonicClock
 from common.errors import RigError
 from common.signals import SIGNALS
-from controller.config import ControllerConfig, with_endpoints
+from controller.config import ClockConfig, ClockKind, ControllerConfig, with_endpoints
 from emulators.bl20.gateway import Bl20Gateway
 from emulators.bl20.modbus_server import Bl20ModbusServer
 from emulators.canbus.asc_recorder import CanRecorder
@@ -47,6 +47,7 @@ from emulators.canbus.drive_host import DriveHost
 from emulators.canbus.hub import CanFrame, CanHub
 from rig.faults.scheduler import FaultScheduler, FaultTargets
 from rig.plan.plan import RunPlan
+from rig.plan.scenario import TimeMode
 from rig.plant.fmi import Plant, Value
 from rig.plant.locked import LockedPlant
 from rig.plant.simulate import ensure_fmu
@@ -56,9 +57,18 @@ from rig.records.trace import TraceRecorder
 from rig.run.peers import peer_belongs_to
 from rig.run.progress import Progress
 from rig.run.taps import InterfaceTaps
+from rig.run.virtual_time import (
+    LoopClock,
+    PeerCounts,
+    TimeMaster,
+    VirtualEventLoop,
+    run_virtual,
+    wall_timeout,
+)
 
 CONTROLLER_START_TIMEOUT_S = 30.0
 CONTROLLER_STOP_TIMEOUT_S = 5.0
+HUNG_CONTROLLER_STOP_TIMEOUT_S = 1.0  # a controller that stopped asking for time
 # The plant ticker: truth record and input-filter feed between events (2 ms: a quarter
 # of the 20 Hz filter's time constant; events get their own exact rows).
 TICK_S = 0.002
@@ -67,6 +77,7 @@ TICK_S = 0.002
 # system call per CAN frame, some 3,000 a second).
 FLUSH_EVERY_S = 0.05
 ANALOG = tuple(s.fmu_variable for s in SIGNALS)
+DEFAULT_CAN_BITRATE = 500_000  # the wire model's rate when neither scenario nor config sets one
 STALE_FILES = ("trace.parquet", "trace.arrows", "metrics.json", "report.html")
 
 
@@ -90,8 +101,15 @@ def with_rig_endpoints(
     can_host: str,
     can_port: int,
     can_channel: str,
+    time_service_port: int | None = None,
 ) -> ControllerConfig:
-    """The same config pointed at the rig: the gateway on 127.0.0.1, CAN on the hub."""
+    """The same config pointed at the rig: the gateway on 127.0.0.1, CAN on the hub, and
+    (virtual time) the clock served by the rig's time service."""
+    clock = (
+        None
+        if time_service_port is None
+        else ClockConfig(kind=ClockKind.SERVED, host="127.0.0.1", port=time_service_port)
+    )
     return with_endpoints(
         config,
         gateway_host="127.0.0.1",
@@ -100,7 +118,50 @@ def with_rig_endpoints(
         can_channel=can_channel,
         can_bitrate=None,
         can_options={"host": can_host, "port": can_port},
+        clock=clock,
     )
+
+
+class _RunWires:
+    """What the time master needs of this run's wires (rig.run.virtual_time.Wires): the
+    hub's clients (``internal``: the drive host's connection; every other client is the
+    controller's, gated), the drive host's counts and the gateway's byte counts."""
+
+    def __init__(self, *, hub: CanHub, drives: DriveHost, server: Bl20ModbusServer) -> None:
+        self.hub = hub
+        self.drives = drives
+        self.server = server
+        self.internal = frozenset(hub.client_names)
+        hub.gate(lambda name: name not in self.internal)
+
+    def in_flight(self, counts: PeerCounts | None) -> str | None:
+        hub = self.hub
+        if self.drives.frames_sent > sum(hub.frames_received_from(n) for n in self.internal):
+            return "frames from the drives to the hub"
+        if sum(hub.frames_written_to(n) for n in self.internal) > self.drives.frames_taken:
+            return "frames from the hub to the drives"
+        if counts is None:
+            return None
+        if counts.can_sent > hub.frames_received_from_gated():
+            return "frames from the controller to the hub"
+        for sock, sent in counts.tcp_sent.items():
+            traffic = self.server.traffic.get(sock)
+            if traffic is None or (not traffic.closed and traffic.received_bytes < sent):
+                return f"bytes from the controller ({sock}) to the gateway"
+        return None
+
+    def readable(self, sock: str, read_bytes: int) -> bool:
+        traffic = self.server.traffic.get(sock)
+        return traffic is not None and (traffic.sent_bytes > read_bytes or traffic.closed)
+
+    def frames_held(self) -> int:
+        return self.hub.gated_frames_held()
+
+    def frames_written(self) -> int:
+        return self.hub.gated_frames_written()
+
+    def release_frames(self) -> None:
+        self.hub.release_gated()
 
 
 class _PlantPort:
@@ -156,8 +217,17 @@ def _wall_time() -> str:
 class _Run:
     """One run's parts, made in :meth:`set_up` and owned by the exit stack given there."""
 
-    def __init__(self, plan: RunPlan, *, out: Path, clock: Clock, info: RunInfo) -> None:
+    def __init__(
+        self,
+        plan: RunPlan,
+        *,
+        out: Path,
+        clock: Clock,
+        info: RunInfo,
+        master: TimeMaster | None = None,
+    ) -> None:
         self.plan = plan
+        self.master = master  # virtual time: the time master (None: real time)
         self.out = out
         self.clock = clock
         self.info = info
@@ -178,7 +248,23 @@ class _Run:
         command: Callable[[Path], list[str]],
     ) -> None:
         """Start everything in order; each part's closing is pushed on ``stack`` as soon
-        as it exists."""
+        as it exists. In virtual time, time stands still until the controller is
+        started (the rig's set-up waits on threads and handshakes)."""
+        if self.master is None:
+            await self._set_up(stack, fmu_path=fmu_path, command=command)
+            return
+        await self.master.start()
+        stack.push_async_callback(self.master.close)
+        with self.master.hold("setting up"):
+            await self._set_up(stack, fmu_path=fmu_path, command=command)
+
+    async def _set_up(
+        self,
+        stack: contextlib.AsyncExitStack,
+        *,
+        fmu_path: Path,
+        command: Callable[[Path], list[str]],
+    ) -> None:
         stack.callback(self.taps.close)
         trace = TraceRecorder(self.out, flush_rows=250)
         stack.callback(trace.close)
@@ -192,6 +278,12 @@ class _Run:
             self.plant, clock=self.clock, tick_s=TICK_S, record=self.plan.truth_columns
         )
         self.hub = CanHub(clock=self.clock)
+        if self.master is not None:
+            self.hub.model_wire(
+                bitrate=self.plan.scenario.virtual_time.can_bitrate
+                or self.plan.controller.can.bitrate
+                or DEFAULT_CAN_BITRATE
+            )
         await self.hub.start()
         stack.push_async_callback(self.hub.close)
         self.hub.add_tap(can_asc)
@@ -204,6 +296,9 @@ class _Run:
             port=0,
             before_request=self._before_request,
             recorder=self.taps.modbus_event,
+            response_time_s=(
+                self.plan.scenario.virtual_time.gateway_response_time_s if self.master else 0.0
+            ),
         )
         await self.server.start()
         stack.push_async_callback(self.server.stop)
@@ -212,6 +307,8 @@ class _Run:
         drives_host = DriveHost(bus_url=self.hub.url, drives=self.drives, clock=self.clock)
         await drives_host.start()
         stack.push_async_callback(drives_host.close)
+        if self.master is not None:
+            self.master.wires = _RunWires(hub=self.hub, drives=drives_host, server=self.server)
         self.faults = self._fault_scheduler(port, {d.config.node_id: d for d in self.drives})
         self._trace = trace
         self._drives_host = drives_host
@@ -248,6 +345,7 @@ class _Run:
             can_host=self.hub.url.host,
             can_port=self.hub.port,
             can_channel=self.hub.url.channel,
+            time_service_port=self.master.port if self.master is not None else None,
         )
         config_path = self.out / "controller.yaml"
         config_path.write_text(yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False))
@@ -261,6 +359,11 @@ class _Run:
             start_new_session=True,
         )
         stack.push_async_callback(self._stop_controller)
+        if self.master is not None:
+            master = self.master
+            master.expect_controller(self.proc.pid)
+            exited = asyncio.ensure_future(self.proc.wait())
+            exited.add_done_callback(lambda _: master.controller_exited())
         self.taps.on_connect = self._gateway_connected
         self.taps.event("controller_started", pid=self.proc.pid, argv=argv)
         self.info.state = "waiting_for_controller"
@@ -348,11 +451,14 @@ class _Run:
         ticker = asyncio.create_task(
             self.locked.run_ticker(stop, until_s=self.plan.scenario.duration_s)
         )
+        started_wall_s = time.monotonic()
         try:
             while not ticker.done():
                 if self.proc.returncode is not None:
                     self.reason = f"controller exited early with code {self.proc.returncode}"
                     break
+                if self.master is not None and self.master.hang is not None:
+                    raise RunError(self.master.hang)
                 show.show(
                     plant_time_s=self.plant.time_s,
                     phase="running",
@@ -363,6 +469,11 @@ class _Run:
             stop.set()
             await ticker  # re-raises a plant error
         show.end()
+        wall_s = time.monotonic() - started_wall_s
+        self.info.wall_s = wall_s
+        self.info.real_time_factor = self.plant.time_s / wall_s if wall_s > 0 else None
+        if self.master is not None:
+            self.info.virtual_time = {"grants": self.master.grants, "syncs": self.master.syncs}
         self.info.health = self.locked.health.summary()
         self.info.drive_tick_overruns = self._drives_host.tick_overruns
         self.info.hub = {
@@ -390,10 +501,16 @@ class _Run:
         if proc.returncode is None:
             # from here on, what the controller does is its shutdown (not judged)
             self.taps.event(STOP_REQUESTED)
+            master = self.master
+            if master is not None:
+                master.stopping = True  # once the controller has gone, time stands still
             with contextlib.suppress(ProcessLookupError):  # it may end between the two
                 proc.send_signal(signal.SIGTERM)
+            hung = master is not None and master.hang is not None
+            timeout_s = HUNG_CONTROLLER_STOP_TIMEOUT_S if hung else CONTROLLER_STOP_TIMEOUT_S
             try:
-                await asyncio.wait_for(proc.wait(), timeout=CONTROLLER_STOP_TIMEOUT_S)
+                # on the wall clock: virtual time may run ahead while it shuts down
+                await wall_timeout(proc.wait(), timeout_s)
             except TimeoutError:
                 with contextlib.suppress(ProcessLookupError):
                     proc.kill()
@@ -412,7 +529,14 @@ async def run_plan(
     """Run ``plan`` closed loop and write its files to ``out``. Evaluation is separate
     (:mod:`rig.evaluate`). Raises RunError (or another RigError) when the run cannot be
     set up; run.json says how far it got in every case."""
-    clock = clock or MonotonicClock()
+    loop = asyncio.get_running_loop()
+    master = loop.master if isinstance(loop, VirtualEventLoop) else None
+    if (plan.time is TimeMode.VIRTUAL) != (master is not None):
+        raise RunError(
+            f"{plan.name}: a {plan.time.value}-time plan needs "
+            + ("run_plan_blocking or a VirtualEventLoop" if master is None else "a real-time loop")
+        )
+    clock = clock or (LoopClock(loop) if master is not None else MonotonicClock())
     out.mkdir(parents=True, exist_ok=True)
     for stale in STALE_FILES:
         (out / stale).unlink(missing_ok=True)
@@ -422,10 +546,11 @@ async def run_plan(
         scenario_path=str(plan.scenario_path),
         pid=os.getpid(),
         started_wall_time=_wall_time(),
+        time=plan.time.value,
     )
     info.write(out)
     plan.write(out)  # the evaluation and `hilrig report` read the plan back from here
-    run = _Run(plan, out=out, clock=clock, info=info)
+    run = _Run(plan, out=out, clock=clock, info=info, master=master)
     show = Progress(duration_s=plan.scenario.duration_s, enabled=progress)
     try:
         async with contextlib.AsyncExitStack() as stack:
@@ -451,3 +576,19 @@ async def run_plan(
         origin_clock_s=info.origin_clock_s,
         controller_exit_code=info.controller_exit_code,
     )
+
+
+def run_plan_blocking(
+    plan: RunPlan,
+    *,
+    out: Path,
+    progress: bool = True,
+    command: Callable[[Path], list[str]] = controller_command,
+) -> RunResult:
+    """:func:`run_plan` on a loop of its own: a real-time one, or (``plan.time`` virtual)
+    a :class:`~rig.run.virtual_time.VirtualEventLoop` whose time master is the rig."""
+    if plan.time is TimeMode.VIRTUAL:
+        return run_virtual(
+            lambda master: run_plan(plan, out=out, progress=progress, command=command)
+        )
+    return asyncio.run(run_plan(plan, out=out, progress=progress, command=command))

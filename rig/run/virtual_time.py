@@ -1,0 +1,424 @@
+"""Virtual time: the rig as the time master of every participant (docs/virtual-time.md).
+
+One asyncio loop holds the rig's participants (plant ticker, gateway, hub, drives). In
+virtual time its clock is :class:`TimeMaster`'s ``now_s`` and its selector is
+:class:`_VirtualSelector`: when the loop has nothing ready and no socket has data, the
+selector asks the master whether every participant is waiting. If so, time jumps straight
+to the earliest pending instant (the loop's next timer or the controller's wake-up);
+if not (the controller runs, a message is still in flight, a thread of the rig has not
+handed its work over), the selector waits for I/O on the wall clock, under a watchdog.
+
+The controller takes part through its served clock (controller/clock.py), a TCP client of
+the master's time service on 127.0.0.1. What the master needs of the rig's wires (the
+hub, the drive host, the gateway server) comes through :class:`Wires`, so this module
+imports no device model.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import selectors
+import socket
+import threading
+import time
+from collections.abc import Awaitable, Callable, Iterator
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Protocol, TypeVar
+
+from common.errors import RigError
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+WATCHDOG_S = 5.0
+"""Wall seconds a participant may run without asking for time before the run ends."""
+START_WATCHDOG_S = 30.0
+"""Wall seconds the controller may take from its start to its clock's hello."""
+NOTHING_SCHEDULED = "nothing is scheduled"
+WALL_POLL_S = 0.05
+"""Longest single wall-clock wait of the selector (it re-checks its conditions after)."""
+
+
+class VirtualTimeError(RigError):
+    """The time service broke its protocol, or a participant stopped asking for time."""
+
+
+@dataclass(kw_only=True)
+class PeerCounts:
+    """What the controller says it has sent and taken in (the protocol's ``counts``)."""
+
+    can_sent: int = 0
+    can_taken: int = 0
+    tcp_sent: dict[str, int] = field(default_factory=dict)
+    tcp_read: dict[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def from_message(cls, data: Any) -> PeerCounts:
+        if not isinstance(data, dict):
+            raise VirtualTimeError(f"counts must be an object, got {data!r}")
+        tcp = data.get("tcp", {})
+        if not isinstance(tcp, dict):
+            raise VirtualTimeError(f"counts.tcp must be an object, got {tcp!r}")
+        return cls(
+            can_sent=int(data.get("can_sent", 0)),
+            can_taken=int(data.get("can_taken", 0)),
+            tcp_sent={str(k): int(v.get("sent", 0)) for k, v in tcp.items()},
+            tcp_read={str(k): int(v.get("read", 0)) for k, v in tcp.items()},
+        )
+
+
+class Wires(Protocol):
+    """What the master needs to know of the rig's wires (implemented by the runner)."""
+
+    def in_flight(self, counts: PeerCounts | None) -> str | None:
+        """None when every message sent so far has been taken in by its addressee
+        (``counts``: the controller's, None before it said any); else what is in flight."""
+        ...
+
+    def readable(self, sock: str, read_bytes: int) -> bool:
+        """The rig has written bytes on the controller's connection ``sock`` (its local
+        address) beyond ``read_bytes``, or has closed it."""
+        ...
+
+    def frames_held(self) -> int:
+        """Frames the hub holds for the controller (not yet written to its socket)."""
+        ...
+
+    def frames_written(self) -> int:
+        """Frames written to the controller's socket so far."""
+        ...
+
+    def release_frames(self) -> None:
+        """Write the held frames to the controller's socket."""
+        ...
+
+
+class PeerState(Enum):
+    EXPECTED = "expected"  # started, its clock has not said hello yet
+    SYNCING = "syncing"  # sent `time`, waiting for its ack
+    RUNNING = "running"  # granted (or never waited): it computes, time stands still
+    WAITING = "waiting"  # sent `wait`: time may move
+    GONE = "gone"  # said bye, closed, or exited
+
+
+@dataclass
+class _Peer:
+    pid: int | None
+    state: PeerState = PeerState.EXPECTED
+    writer: asyncio.StreamWriter | None = None
+    seq: int = 0
+    until_s: float = math.inf
+    sock: str | None = None
+    counts: PeerCounts | None = None
+    resume: PeerState = PeerState.RUNNING  # the state an ack returns to
+    since_wall_s: float = field(default_factory=time.monotonic)
+
+
+class TimeMaster:
+    """The virtual clock and the time service (one external participant: the controller).
+
+    ``now_s`` is the loop's time. The runner gives the master its :class:`Wires`, holds
+    time while it sets up or tears down (:meth:`hold`), and tells it which process is the
+    controller (:meth:`expect_controller`).
+    """
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+        self.wires: Wires | None = None
+        self.peer: _Peer | None = None
+        self.hang: str | None = None
+        self.grants = 0
+        self.syncs = 0
+        self.stopping = False  # the rig is stopping the controller
+        self._holds: list[str] = []
+        self._server: asyncio.Server | None = None
+        self.port = 0
+
+    # ---- set-up by the runner
+
+    async def start(self) -> None:
+        """Listen for the controller's clock on 127.0.0.1 (a free port)."""
+        self._server = await asyncio.start_server(self._serve, host="127.0.0.1", port=0)
+        self.port = int(self._server.sockets[0].getsockname()[1])
+
+    async def close(self) -> None:
+        if self._server is not None:
+            self._server.close()
+            await self._server.wait_closed()
+            self._server = None
+        if self.peer is not None and self.peer.writer is not None:
+            self.peer.writer.close()
+        self.peer = None
+
+    def expect_controller(self, pid: int) -> None:
+        """The controller process ``pid`` has started: time waits for its clock."""
+        self.peer = _Peer(pid=pid)
+
+    def controller_exited(self) -> None:
+        """The controller process ended: it no longer takes part."""
+        if self.peer is not None:
+            self.peer.state = PeerState.GONE
+
+    @contextlib.contextmanager
+    def hold(self, reason: str) -> Iterator[None]:
+        """Time stands still inside (the rig is setting up, or waits on a thread)."""
+        self._holds.append(reason)
+        try:
+            yield
+        finally:
+            self._holds.remove(reason)
+
+    # ---- the time service
+
+    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        peer = self.peer
+        if peer is None or peer.writer is not None or peer.state is PeerState.GONE:
+            log.warning("time service: unexpected client refused")
+            writer.close()
+            return
+        peer.writer = writer
+        sock = writer.get_extra_info("socket")
+        if sock is not None:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        try:
+            while True:
+                line = await reader.readline()
+                if not line:
+                    break
+                self._on_message(peer, line)
+        except (ConnectionError, VirtualTimeError) as exc:
+            log.warning("time service: %s", exc)
+            if isinstance(exc, VirtualTimeError):
+                self.hang = f"the controller's clock broke the time protocol: {exc}"
+        finally:
+            peer.state = PeerState.GONE
+            writer.close()
+
+    def _send(self, peer: _Peer, message: dict[str, Any]) -> None:
+        assert peer.writer is not None
+        peer.writer.write(json.dumps(message).encode() + b"\n")
+
+    def _on_message(self, peer: _Peer, line: bytes) -> None:
+        try:
+            message = json.loads(line)
+            op = message["op"]
+        except (ValueError, KeyError, TypeError) as exc:
+            raise VirtualTimeError(f"unreadable message {line[:80]!r}: {exc}") from None
+        peer.since_wall_s = time.monotonic()
+        if "counts" in message:
+            peer.counts = PeerCounts.from_message(message["counts"])
+        if op == "hello":
+            peer.pid = int(message.get("pid", peer.pid or 0))  # the controller's own
+            peer.resume = PeerState.RUNNING
+            self._sync(peer)
+        elif op == "wait":
+            peer.seq = int(message["seq"])
+            peer.until_s = float(message["until"])
+            sock = message.get("sock")
+            peer.sock = str(sock) if sock is not None else None
+            peer.state = PeerState.WAITING
+        elif op == "ack":
+            if peer.state is not PeerState.SYNCING:
+                raise VirtualTimeError(f"ack without a time message (state {peer.state.value})")
+            assert self.wires is not None
+            self.wires.release_frames()
+            peer.state = peer.resume
+        elif op == "run":
+            if int(message.get("seq", -1)) == peer.seq and peer.state is PeerState.WAITING:
+                peer.state = PeerState.RUNNING
+        elif op == "bye":
+            peer.state = PeerState.GONE
+        else:
+            raise VirtualTimeError(f"unknown op {op!r}")
+
+    def _sync(self, peer: _Peer) -> None:
+        """Move the controller's clock to now (it acks, then held frames go)."""
+        assert self.wires is not None
+        self._send(peer, {"op": "time", "t": self.now_s, "expect_can": self.wires.frames_written()})
+        peer.state = PeerState.SYNCING
+        self.syncs += 1
+
+    def _grant(self, peer: _Peer, *, readable: bool) -> None:
+        assert self.wires is not None
+        self._send(
+            peer,
+            {
+                "op": "grant",
+                "seq": peer.seq,
+                "t": self.now_s,
+                "expect_can": self.wires.frames_written(),
+                "readable": readable,
+            },
+        )
+        peer.state = PeerState.RUNNING
+        peer.since_wall_s = time.monotonic()
+        self.grants += 1
+
+    # ---- the decision the selector asks for
+
+    def blocker(self) -> str | None:
+        """Why time cannot move now (None: every participant waits, nothing in flight)."""
+        if self._holds:
+            return f"the rig ({self._holds[-1]})"
+        peer = self.peer
+        if self.stopping and (peer is None or peer.state is PeerState.GONE):
+            return "the rig (stopping)"
+        if peer is not None and peer.state not in (PeerState.GONE, PeerState.WAITING):
+            return f"the controller (pid {peer.pid}, {peer.state.value})"
+        if self.wires is not None:
+            counts = peer.counts if peer is not None and peer.state is not PeerState.GONE else None
+            return self.wires.in_flight(counts)
+        return None
+
+    def act(self) -> bool:
+        """Do what is due at ``now_s`` (a sync for held frames, a grant); True if acted."""
+        peer = self.peer
+        if peer is None or peer.state is not PeerState.WAITING or self.wires is None:
+            return False
+        if self.wires.frames_held():
+            peer.resume = PeerState.WAITING
+            self._sync(peer)
+            return True
+        readable = peer.sock is not None and self.wires.readable(
+            peer.sock, (peer.counts.tcp_read.get(peer.sock, 0) if peer.counts else 0)
+        )
+        if readable or peer.until_s <= self.now_s:
+            self._grant(peer, readable=readable)
+            return True
+        return False
+
+    def next_instant(self, timer_in_s: float | None) -> float:
+        """The earliest pending instant: the loop's next timer or the controller's wake."""
+        at_s = math.inf if timer_in_s is None else self.now_s + timer_in_s
+        peer = self.peer
+        if peer is not None and peer.state is PeerState.WAITING:
+            at_s = min(at_s, peer.until_s)
+        return at_s
+
+    def stalled(self, blocker: str, waited_s: float) -> bool:
+        """The watchdog: a participant has blocked time for too long (wall). Sets
+        :attr:`hang` and lets the controller go, so that the run can end."""
+        peer = self.peer
+        limit_s = (
+            START_WATCHDOG_S
+            if peer is not None and peer.state is PeerState.EXPECTED
+            else (WATCHDOG_S)
+        )
+        if blocker.startswith("the rig") or blocker == NOTHING_SCHEDULED or waited_s < limit_s:
+            return False
+        self.hang = (
+            f"virtual time stood still for {waited_s:.0f} s of wall time: {blocker} did not "
+            f"ask for time (at virtual t = {self.now_s:.3f} s)"
+        )
+        log.error("%s", self.hang)
+        if peer is not None:
+            peer.state = PeerState.GONE
+        return True
+
+
+class _VirtualSelector(selectors.BaseSelector):
+    """The loop's selector in virtual time: real I/O first, then the master's jump."""
+
+    def __init__(self, master: TimeMaster) -> None:
+        self._inner = selectors.DefaultSelector()
+        self._master = master
+
+    def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._inner.register(fileobj, events, data)
+
+    def unregister(self, fileobj: Any) -> selectors.SelectorKey:
+        return self._inner.unregister(fileobj)
+
+    def modify(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._inner.modify(fileobj, events, data)
+
+    def get_map(self) -> Any:
+        return self._inner.get_map()
+
+    def close(self) -> None:
+        self._inner.close()
+
+    def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        events = self._inner.select(0)
+        if events or timeout == 0:
+            return events
+        master = self._master
+        started_wall_s = time.monotonic()
+        while True:
+            blocker = master.blocker()
+            if blocker is None:
+                if master.act():
+                    return self._inner.select(0)
+                at_s = master.next_instant(timeout)
+                if at_s < math.inf:
+                    master.now_s = max(master.now_s, at_s)
+                    return []
+                blocker = NOTHING_SCHEDULED  # only a thread or a process can wake us
+            events = self._inner.select(WALL_POLL_S)
+            if events:
+                return events
+            if master.stalled(blocker, time.monotonic() - started_wall_s):
+                return []
+
+
+class VirtualEventLoop(asyncio.SelectorEventLoop):
+    """An asyncio loop on the master's virtual clock."""
+
+    def __init__(self, master: TimeMaster) -> None:
+        super().__init__(selector=_VirtualSelector(master))
+        self.master = master
+
+    def time(self) -> float:
+        return self.master.now_s
+
+
+class LoopClock:
+    """The rig's :class:`~common.clock.Clock` on the running loop's time (virtual in a
+    :class:`VirtualEventLoop`)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+
+    def now_s(self) -> float:
+        return self._loop.time()
+
+
+async def wall_timeout(awaitable: Awaitable[T], timeout_s: float) -> T:
+    """``asyncio.wait_for`` on the wall clock (a thread's timer), for waits on processes
+    that must not be cut short by virtual time running ahead. Raises TimeoutError."""
+    loop = asyncio.get_running_loop()
+    task = asyncio.ensure_future(awaitable)
+    timer = threading.Timer(timeout_s, lambda: loop.call_soon_threadsafe(_expire, task))
+    timer.daemon = True
+    timer.start()
+    try:
+        return await task
+    except asyncio.CancelledError:
+        if task.cancelled() and getattr(task, "_wall_expired", False):
+            raise TimeoutError(f"no result within {timeout_s} s of wall time") from None
+        raise
+    finally:
+        timer.cancel()
+
+
+def _expire(task: asyncio.Future[Any]) -> None:
+    if not task.done():
+        task._wall_expired = True  # type: ignore[attr-defined]
+        task.cancel()
+
+
+def run_virtual(main: Callable[[TimeMaster], Awaitable[T]]) -> T:
+    """Run ``main(master)`` to completion on a fresh :class:`VirtualEventLoop`."""
+    master = TimeMaster()
+    with asyncio.Runner(loop_factory=lambda: VirtualEventLoop(master)) as runner:
+        return runner.run(_as_coroutine(main(master)))
+
+
+async def _as_coroutine(awaitable: Awaitable[T]) -> T:
+    return await awaitable

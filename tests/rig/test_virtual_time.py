@@ -1,0 +1,264 @@
+"""The time master on its own: the virtual loop's jumps, the protocol with a scripted
+controller clock (a thread speaking docs/virtual-time.md's messages), held frames, socket
+waits and the watchdog."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import socket
+import threading
+import time
+from typing import Any
+
+import pytest
+
+from rig.run import virtual_time
+from rig.run.virtual_time import PeerCounts, TimeMaster, run_virtual, wall_timeout
+
+
+class FakeWires:
+    """Wires with a settable state (what the hub holds, what is in flight)."""
+
+    def __init__(self) -> None:
+        self.held = 0
+        self.written = 0
+        self.released: list[float] = []
+        self.flight: str | None = None
+        self.readable_socks: set[str] = set()
+        self.master: TimeMaster | None = None
+
+    def in_flight(self, counts: PeerCounts | None) -> str | None:
+        return self.flight
+
+    def readable(self, sock: str, read_bytes: int) -> bool:
+        return sock in self.readable_socks
+
+    def frames_held(self) -> int:
+        return self.held
+
+    def frames_written(self) -> int:
+        return self.written
+
+    def release_frames(self) -> None:
+        assert self.master is not None
+        if self.held:
+            self.released.append(self.master.now_s)
+        self.written += self.held
+        self.held = 0
+
+
+class ScriptedClock:
+    """The controller's side of the protocol, by hand, in a thread."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.create_connection(("127.0.0.1", port))
+        self.file = self.sock.makefile("rwb")
+        self.seen: list[dict[str, Any]] = []
+        self.loop: asyncio.AbstractEventLoop | None = None  # the rig's loop
+
+    def send(self, **message: Any) -> None:
+        self.file.write(json.dumps(message).encode() + b"\n")
+        self.file.flush()
+
+    def receive(self) -> dict[str, Any]:
+        line = self.file.readline()
+        assert line, "the master closed the time service"
+        message: dict[str, Any] = json.loads(line)
+        self.seen.append(message)
+        return message
+
+    def close(self) -> None:
+        self.file.close()
+        self.sock.close()
+
+
+def test_time_jumps_to_the_next_timer_without_waiting() -> None:
+    async def main(master: TimeMaster) -> tuple[float, float]:
+        loop = asyncio.get_running_loop()
+        started = time.monotonic()
+        await asyncio.sleep(3600.0)
+        return loop.time(), time.monotonic() - started
+
+    virtual_s, wall_s = run_virtual(main)
+    assert virtual_s == pytest.approx(3600.0)
+    assert wall_s < 1.0  # an hour of virtual time costs (almost) nothing
+
+
+def test_timers_fire_in_order_at_their_instants() -> None:
+    async def main(master: TimeMaster) -> list[tuple[str, float]]:
+        loop = asyncio.get_running_loop()
+        fired: list[tuple[str, float]] = []
+        for name, at_s in (("c", 0.3), ("a", 0.1), ("b", 0.2)):
+            loop.call_later(at_s, lambda n=name: fired.append((n, loop.time())))
+        await asyncio.sleep(0.5)
+        return fired
+
+    fired = run_virtual(main)
+    assert [n for n, _ in fired] == ["a", "b", "c"]
+    assert [t for _, t in fired] == pytest.approx([0.1, 0.2, 0.3])
+
+
+def _serve_one(master: TimeMaster, script: Any) -> Any:
+    """Start the service, run ``script(clock)`` in a thread against it, return its result."""
+
+    async def main(_: TimeMaster) -> Any:
+        await master.start()
+        loop = asyncio.get_running_loop()
+        result: dict[str, Any] = {}
+
+        def body() -> None:
+            clock = ScriptedClock(master.port)
+            clock.loop = loop
+            try:
+                result["value"] = script(clock)
+            except BaseException as exc:  # reported in the loop below
+                result["error"] = exc
+            finally:
+                clock.close()
+
+        with master.hold("connecting"):
+            thread = threading.Thread(target=body, daemon=True)
+            master.expect_controller(pid=0)
+            thread.start()
+        while thread.is_alive():
+            await asyncio.sleep(0.01)
+        await master.close()
+        if "error" in result:
+            raise result["error"]
+        return result["value"]
+
+    with asyncio.Runner(loop_factory=lambda: virtual_time.VirtualEventLoop(master)) as runner:
+        return runner.run(main(master))
+
+
+def test_a_sleeping_controller_is_granted_at_its_instant_and_time_waits_for_it() -> None:
+    master = TimeMaster()
+    master.wires = FakeWires()
+    master.wires.master = master
+
+    def script(clock: ScriptedClock) -> list[float]:
+        clock.send(op="hello", pid=1)
+        first = clock.receive()
+        assert first["op"] == "time" and first["t"] == 0.0
+        clock.send(op="ack", counts={})
+        granted = []
+        for seq, until in enumerate((0.04, 0.08, 0.12), start=1):
+            clock.send(op="wait", seq=seq, until=until, sock=None, counts={})
+            grant = clock.receive()
+            assert grant["op"] == "grant" and grant["seq"] == seq
+            granted.append(grant["t"])
+            time.sleep(0.05)  # the controller computes: time must not move meanwhile
+        clock.send(op="bye")
+        return granted
+
+    assert _serve_one(master, script) == pytest.approx([0.04, 0.08, 0.12])
+    assert master.grants == 3
+
+
+def test_frames_held_for_a_waiting_controller_go_after_its_ack() -> None:
+    master = TimeMaster()
+    wires = FakeWires()
+    wires.master = master
+    master.wires = wires
+
+    async def frames_at(at_s: float) -> None:
+        await asyncio.sleep(at_s)
+        wires.held += 2  # the hub holds two frames for the controller at at_s
+
+    def script(clock: ScriptedClock) -> list[dict[str, Any]]:
+        clock.send(op="hello", pid=1)
+        clock.receive()
+        clock.send(op="ack", counts={})
+        assert clock.loop is not None
+        asyncio.run_coroutine_threadsafe(frames_at(0.010), clock.loop)
+        clock.send(op="wait", seq=1, until=0.04, sock=None, counts={})
+        sync = clock.receive()
+        assert wires.released == []  # nothing goes before the controller's clock is there
+        clock.send(op="ack", counts={"can_taken": 0})
+        grant = clock.receive()
+        clock.send(op="bye")
+        return [sync, grant]
+
+    sync, grant = _serve_one(master, script)
+    assert sync == {"op": "time", "t": pytest.approx(0.010), "expect_can": 0}
+    assert wires.released == pytest.approx([0.010])
+    assert grant["op"] == "grant" and grant["t"] == pytest.approx(0.04)
+    assert grant["expect_can"] == 2  # the controller must have taken both in first
+
+
+def test_a_socket_wait_ends_when_the_rig_has_written_or_at_its_deadline() -> None:
+    master = TimeMaster()
+    wires = FakeWires()
+    wires.master = master
+    master.wires = wires
+
+    def script(clock: ScriptedClock) -> list[tuple[float, bool]]:
+        clock.send(op="hello", pid=1)
+        clock.receive()
+        clock.send(op="ack", counts={})
+        clock.send(op="wait", seq=1, until=0.030, sock="127.0.0.1:1", counts={})
+        timeout = clock.receive()
+        wires.readable_socks.add("127.0.0.1:1")
+        clock.send(op="wait", seq=2, until=0.060, sock="127.0.0.1:1", counts={})
+        answered = clock.receive()
+        clock.send(op="bye")
+        return [(m["t"], m["readable"]) for m in (timeout, answered)]
+
+    (t_timeout, r_timeout), (t_answer, r_answer) = _serve_one(master, script)
+    assert (t_timeout, r_timeout) == (pytest.approx(0.030), False)
+    assert (t_answer, r_answer) == (pytest.approx(0.030), True)  # at once: data is there
+
+
+def test_messages_in_flight_hold_time() -> None:
+    master = TimeMaster()
+    wires = FakeWires()
+    wires.master = master
+    wires.flight = "frames from the drives to the hub"
+    master.wires = wires
+
+    async def main(_: TimeMaster) -> tuple[float, float]:
+        loop = asyncio.get_running_loop()
+        threading.Timer(0.3, lambda: setattr(wires, "flight", None)).start()
+        started = time.monotonic()
+        await asyncio.sleep(1.0)
+        return loop.time(), time.monotonic() - started
+
+    with asyncio.Runner(loop_factory=lambda: virtual_time.VirtualEventLoop(master)) as runner:
+        virtual_s, wall_s = runner.run(main(master))
+    assert virtual_s == pytest.approx(1.0)
+    assert wall_s >= 0.25  # time stood still until the frames were taken in
+
+
+def test_a_controller_that_stops_asking_for_time_is_named_by_the_watchdog(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(virtual_time, "WATCHDOG_S", 0.5)
+    master = TimeMaster()
+    wires = FakeWires()
+    wires.master = master
+    master.wires = wires
+
+    def script(clock: ScriptedClock) -> str | None:
+        clock.send(op="hello", pid=4242)
+        clock.receive()
+        clock.send(op="ack", counts={})
+        deadline = time.monotonic() + 5.0
+        while master.hang is None and time.monotonic() < deadline:
+            time.sleep(0.05)  # a busy controller that never waits
+        return master.hang
+
+    hang = _serve_one(master, script)
+    assert hang is not None and "pid 4242" in hang and "did not ask for time" in hang
+
+
+def test_wall_timeout_runs_on_the_wall_clock() -> None:
+    async def main(_: TimeMaster) -> float:
+        loop = asyncio.get_running_loop()
+        never: asyncio.Future[None] = loop.create_future()
+        started = time.monotonic()
+        with pytest.raises(TimeoutError):
+            await wall_timeout(never, 0.2)
+        return time.monotonic() - started
+
+    assert 0.15 <= run_virtual(main) < 2.0
