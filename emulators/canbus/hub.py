@@ -378,7 +378,7 @@ class CanHub:
 
     def gated_frames_held(self) -> int:
         """Frames held for gated clients."""
-        return sum(c.held_frames for c in self._clients.values() if c.gated)
+        return sum(c.held_frames for c in self._clients.values() if c.gated and not c.joining)
 
     def gated_frames_written(self) -> int:
         """Frames written so far to gated clients (those gone included)."""
@@ -577,8 +577,10 @@ class CanHub:
             elif verb == "rawmode" and client.phase is _Phase.AWAIT_MODE and not arguments:
                 client.phase = _Phase.RAW
                 client.writer.write(b"< ok >")
-                client.joining = True
+                # a gated client's frames wait for the time master, who lets them go only
+                # once the client waits on its clock, its handshake long done
                 client.gated = self._gate is not None and self._gate(client.name)
+                client.joining = not client.gated
                 asyncio.get_running_loop().call_later(self.config.join_settle_s, client.joined)
             elif verb == "echo" and not arguments:
                 client.writer.write(b"< echo >")

@@ -81,6 +81,7 @@ class Timing:
     plant_lag_max_s: float | None
     ticker_overruns: int | None
     drive_tick_overruns: int | None
+    time_mode: str = "real"  # who kept time (run.json): in "virtual" the host is not measured
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -411,6 +412,7 @@ def timing(data: RunData) -> Timing:
         plant_lag_max_s=_float_or_none(health.get("plant_lag_max_s")),
         ticker_overruns=_int_or_none(health.get("ticker_overruns")),
         drive_tick_overruns=data.info.drive_tick_overruns,
+        time_mode=data.info.time,
     )
 
 

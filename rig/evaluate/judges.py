@@ -206,6 +206,7 @@ def real_time(e: RealTime, facts: RunFacts) -> Judgement:
             ),
         ),
         why=e.why,
+        note=VIRTUAL_TIMING_NOTE if facts.timing.time_mode == "virtual" else "",
     )
 
 
@@ -309,6 +310,13 @@ JUDGES: dict[str, Callable[[Any, RunFacts], Judgement]] = {
 }
 
 
+VIRTUAL_TIMING_NOTE = (
+    "virtual time: the rig kept every participant's time, so the plant lag is zero and the "
+    "poll periods are the controller's own schedule; the host's real timing is not "
+    "measured (a real-time run is, docs/virtual-time.md)"
+)
+
+
 def judge(expectation: Expectation, facts: RunFacts) -> Judgement:
     return JUDGES[expectation.kind](expectation, facts)
 
@@ -324,6 +332,7 @@ def rig_judgements(facts: RunFacts) -> list[Judgement]:
                 _seconds("plant_lag_max", facts.timing.plant_lag_max_s, high=RIG_LAG_MAX_BOUND_S),
             ),
             why="beyond this bound the rig cannot stand behind the run's numbers",
+            note=VIRTUAL_TIMING_NOTE if facts.timing.time_mode == "virtual" else "",
         ),
         Judgement(
             kind="run_complete",
