@@ -33,13 +33,32 @@ during a read escapes its ``recv`` as a bare ``ConnectionResetError`` (OSError) 
 of a ModbusException.  So the client is created with ``retries=0``, every request here
 catches ModbusException and OSError, and on any failure this adapter closes the socket
 itself and owns the back-off.
+
+The request timeout runs on the runtime's clock (docs/virtual-time.md "What the
+controller keeps on its clock"): the sync client's ``send`` and ``recv`` (what its
+transaction manager calls for every request) are its one seam, taken by
+:class:`_ClockedTcpClient`.  At ``send`` the request's deadline is the clock's now plus
+``gateway.request_timeout_s``; at ``recv`` the clock's :meth:`~controller.clock.Clock.
+wait_readable` waits for the answer until that deadline: no answer by then is returned
+as pymodbus' own ``recv`` returns it at its timeout (no bytes), so the transaction
+manager raises its "no response" ModbusIOException as before.  With the production
+clock that wait is ``select`` with the time left, as pymodbus' own.  Both count the
+bytes into ``clock.traffic.tcp`` (per connection, by local address), which the served
+clock reports to the rig.  What is left on pymodbus' wall clock: an answer split into
+several TCP segments, whose rest comes later than the timeout of wall time after its
+first bytes, is cut off (its transaction manager's own deadline); on loopback and a
+gateway that writes each answer at once this does not happen.
 """
 
 from __future__ import annotations
 
+import threading
+from typing import Any
+
 from pymodbus.client import ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException
 
+from controller.clock import Clock, socket_key
 from controller.config import GatewayConfig, ModbusFunction, StationConfig
 from controller.errors import GatewayError, GatewayUnavailableError, OutputsRefusedError
 
@@ -58,25 +77,72 @@ def _unreachable(exc: BaseException) -> bool:
     return isinstance(exc, ConnectionException | OSError)
 
 
-class GatewayClient:
-    """Polls one BL20 station.
+class _ClockedTcpClient(ModbusTcpClient):
+    """pymodbus' sync TCP client whose answer wait runs on the runtime's clock and
+    whose bytes are counted (see the module docstring).
 
-    Args:
-        gateway: host, port, unit id, timeouts and back-off.
-        station: where the input image and the output word are.
+    ``stop`` ends a wait early (as a timeout); the gateway adapter passes a private one
+    that is never set, so that the shutdown's last output write still gets its answer.
     """
 
-    def __init__(self, *, gateway: GatewayConfig, station: StationConfig) -> None:
-        self._gateway = gateway
-        self._station = station
-        self._input_words = station.input_words()  # the packed image's length, every poll
-        self._client = ModbusTcpClient(
+    def __init__(self, *, gateway: GatewayConfig, clock: Clock, stop: threading.Event) -> None:
+        super().__init__(
             gateway.host,
             port=gateway.port,
             timeout=gateway.request_timeout_s,
             retries=0,
             reconnect_delay=0,
         )
+        self._clock = clock
+        self._stop = stop
+        self._request_timeout_s = gateway.request_timeout_s
+        self._deadline_s = float("-inf")
+        self._key: str | None = None
+
+    def connect(self) -> bool:
+        """pymodbus' connect; a new connection starts its byte counts at zero."""
+        was_connected = self.socket is not None
+        connected = bool(super().connect())  # type: ignore[no-untyped-call]
+        if connected and not was_connected and self.socket is not None:
+            self._key = socket_key(self.socket)
+            self._clock.traffic.tcp_connected(self._key)
+        return connected
+
+    def send(self, request: bytes, addr: tuple[Any, ...] | None = None) -> int:
+        """Send (pymodbus), count the bytes, and start the request's timeout."""
+        sent = int(super().send(request, addr))
+        self._deadline_s = self._clock.now_s() + self._request_timeout_s
+        if sent and self._key is not None:
+            self._clock.traffic.note_tcp_sent(self._key, sent)
+        return sent
+
+    def recv(self, size: int | None) -> bytes:
+        """Wait on the clock until the answer is readable or the request's deadline;
+        then pymodbus' read (counted), or no bytes: its timeout."""
+        sock = self.socket
+        if sock is not None and not self._clock.wait_readable(sock, self._deadline_s, self._stop):
+            return b""
+        data = super().recv(size)
+        if data and self._key is not None:
+            self._clock.traffic.note_tcp_read(self._key, len(data))
+        return data
+
+
+class GatewayClient:
+    """Polls one BL20 station.
+
+    Args:
+        gateway: host, port, unit id, timeouts and back-off.
+        station: where the input image and the output word are.
+        clock: the runtime's clock: the request timeout runs on it, and the bytes are
+            counted into its traffic.
+    """
+
+    def __init__(self, *, gateway: GatewayConfig, station: StationConfig, clock: Clock) -> None:
+        self._gateway = gateway
+        self._station = station
+        self._input_words = station.input_words()  # the packed image's length, every poll
+        self._client = _ClockedTcpClient(gateway=gateway, clock=clock, stop=threading.Event())
         self._next_attempt_at_s = float("-inf")
         self._backoff_s = gateway.reconnect_initial_s
         self._renew_at_s: float | None = None  # refused writes: renew the connection then
@@ -119,7 +185,7 @@ class GatewayClient:
                 f"gateway {self._gateway.host}:{self._gateway.port}: down, back-off until "
                 f"{self._next_attempt_at_s:.3f} s"
             )
-        if not self._client.connect():  # type: ignore[no-untyped-call]
+        if not self._client.connect():
             raise self._fail(now_s=now_s, what="connect failed", exc=None)
         self.connects += 1
         self._taken_on_connection = False

@@ -9,6 +9,7 @@ from collections.abc import Iterator
 
 import pytest
 
+from controller.clock import MonotonicClock
 from controller.config import GatewayConfig, StationConfig
 from controller.errors import OutputsRefusedError
 from controller.modbus_io import GatewayClient
@@ -64,7 +65,7 @@ def client_for(srv: ThreadedServer, **gateway: object) -> GatewayClient:
             **gateway,
         }
     )
-    return GatewayClient(gateway=gw, station=cfg.station)
+    return GatewayClient(gateway=gw, station=cfg.station, clock=MonotonicClock())
 
 
 def outputs(srv: ThreadedServer) -> int:
@@ -190,9 +191,11 @@ def test_verify_outputs_catches_a_write_the_station_does_not_keep(bl20: Threaded
     gw = GatewayConfig.model_validate(
         {**cfg.gateway.model_dump(), "host": "127.0.0.1", "port": bl20.port}
     )
-    trusting = GatewayClient(gateway=gw, station=station)
+    trusting = GatewayClient(gateway=gw, station=station, clock=MonotonicClock())
     checking = GatewayClient(
-        gateway=gw.model_copy(update={"verify_outputs": True}), station=station
+        gateway=gw.model_copy(update={"verify_outputs": True}),
+        station=station,
+        clock=MonotonicClock(),
     )
     try:
         trusting.write_outputs(now_s=0.0, word=0b0100)  # acknowledged: no error

@@ -11,6 +11,7 @@ from collections.abc import Iterator
 
 import pytest
 
+from controller.clock import MonotonicClock, Traffic, socket_key
 from controller.config import GatewayConfig
 from controller.errors import GatewayError, GatewayUnavailableError
 from controller.modbus_io import GatewayClient
@@ -39,7 +40,7 @@ def client_for(server: GatewayServer, **gateway: object) -> GatewayClient:
             **gateway,
         }
     )
-    return GatewayClient(gateway=gw, station=cfg.station)
+    return GatewayClient(gateway=gw, station=cfg.station, clock=MonotonicClock())
 
 
 def test_reads_the_image_and_writes_the_output_word(server: GatewayServer) -> None:
@@ -122,7 +123,7 @@ def test_connection_refused_is_a_gateway_error() -> None:
     gw = GatewayConfig.model_validate(
         {**cfg.gateway.model_dump(), "host": "127.0.0.1", "port": port}
     )
-    client = GatewayClient(gateway=gw, station=cfg.station)
+    client = GatewayClient(gateway=gw, station=cfg.station, clock=MonotonicClock())
     try:
         with pytest.raises(GatewayError, match="connect failed"):
             client.read_inputs(now_s=0.0)
@@ -174,7 +175,7 @@ def test_connection_reset_during_a_read_is_a_gateway_error() -> None:
     gw = GatewayConfig.model_validate(
         {**cfg.gateway.model_dump(), "host": "127.0.0.1", "port": port, "request_timeout_s": 1.0}
     )
-    client = GatewayClient(gateway=gw, station=cfg.station)
+    client = GatewayClient(gateway=gw, station=cfg.station, clock=MonotonicClock())
     try:
         with pytest.raises(GatewayError):
             client.read_inputs(now_s=0.0)
@@ -208,3 +209,63 @@ def test_a_late_gateway_is_retried_at_once_and_gets_unconfirmed_outputs(
         assert not client.connected  # dropped so that the late answer is never read
     finally:
         client.close()
+
+
+class NeverReadableClock:
+    """A clock standing still at 100 s whose socket wait always ends at its deadline:
+    every request times out on this clock, whatever the wall clock and the server do."""
+
+    def __init__(self) -> None:
+        self.traffic = Traffic()
+        self.waits: list[tuple[str, float]] = []
+
+    def now_s(self) -> float:
+        return 100.0
+
+    def sleep_until(self, at_s: float, stop: threading.Event) -> bool:
+        return not stop.is_set()
+
+    def wait_readable(self, sock: socket.socket, deadline_s: float, stop: threading.Event) -> bool:
+        self.waits.append((socket_key(sock), deadline_s))
+        return False
+
+
+def test_the_request_timeout_runs_on_the_clock(server: GatewayServer) -> None:
+    # Today's timeout, on the monotonic clock: a hung server
+    server.hang = True
+    wall = client_for(server, request_timeout_s=0.1)
+    try:
+        with pytest.raises(GatewayError) as on_wall:
+            wall.read_inputs(now_s=1.0)
+    finally:
+        wall.close()
+    server.hang = False
+    # The same request on a clock whose wait ends at the deadline: the server answers,
+    # but on this clock too late; a 5 s timeout costs no wall time (the wait is the clock's)
+    clock = NeverReadableClock()
+    cfg = plant_config()
+    gw = GatewayConfig.model_validate(
+        {
+            **cfg.gateway.model_dump(),
+            "host": "127.0.0.1",
+            "port": server.port,
+            "request_timeout_s": 5.0,
+        }
+    )
+    client = GatewayClient(gateway=gw, station=cfg.station, clock=clock)
+    started = time.monotonic()
+    try:
+        with pytest.raises(GatewayError) as on_clock:
+            client.read_inputs(now_s=1.0)
+    finally:
+        client.close()
+    assert time.monotonic() - started < 2.0  # far below the 5 s timeout
+    assert str(on_clock.value) == str(on_wall.value)  # the same "no answer" error
+    assert "No response received" in str(on_clock.value)
+    assert not client.connected
+    # one wait, until the request's deadline: the clock's now at the send + the timeout
+    [(key, deadline_s)] = clock.waits
+    assert deadline_s == 105.0
+    # FC 3 request of 10 registers: MBAP header (transaction id 2, protocol id 2,
+    # length 2, unit id 1) + PDU (function 1, address 2, count 2) = 12 bytes; nothing read
+    assert clock.traffic.counts()["tcp"] == {key: {"sent": 12, "read": 0}}

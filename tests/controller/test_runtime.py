@@ -133,7 +133,7 @@ def make_rig(tmp_path: Path) -> Iterator[Callable[..., Rig]]:
         runtime = ControllerRuntime(
             config=cfg,
             clock=clock,
-            gateway=GatewayClient(gateway=cfg.gateway, station=cfg.station),
+            gateway=GatewayClient(gateway=cfg.gateway, station=cfg.station, clock=clock),
             drives=bus,
             log=EventLog(path=log_path),
         )

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 import pytest
 from pymodbus.client import ModbusTcpClient
 
+from controller.clock import MonotonicClock
 from controller.config import GatewayConfig
 from controller.errors import GatewayError
 from controller.modbus_io import GatewayClient
@@ -36,7 +37,7 @@ def settled_reading(port: int, predicate: object) -> StationReading:
     gw = GatewayConfig.model_validate(
         {**cfg.gateway.model_dump(), "host": "127.0.0.1", "port": port, "request_timeout_s": 1.0}
     )
-    client = GatewayClient(gateway=gw, station=cfg.station)
+    client = GatewayClient(gateway=gw, station=cfg.station, clock=MonotonicClock())
     reading = None
     try:
         deadline = time.monotonic() + SETTLE_S
@@ -97,7 +98,7 @@ def test_default_station_reads_as_the_plant_config_expects(gateway: EmulatedGate
             "request_timeout_s": 1.0,
         }
     )
-    client = GatewayClient(gateway=gw, station=cfg.station)
+    client = GatewayClient(gateway=gw, station=cfg.station, clock=MonotonicClock())
     try:
         client.write_outputs(now_s=0.0, word=0b0101)
     finally:
@@ -118,3 +119,46 @@ def test_wire_break_on_the_emulator_is_a_sensor_fault(gateway: EmulatedGateway) 
     )
     assert any(f.startswith("lah2_leading: wire-break") for f in reading.faults)
     assert reading.lah2 is None
+
+
+def test_the_bytes_on_the_wire_are_counted_exactly() -> None:
+    emulated = EmulatedGateway({"lah1_leading_mA": 4.0})
+    cfg = plant_config()
+    gw = GatewayConfig.model_validate(
+        {
+            **cfg.gateway.model_dump(),
+            "host": "127.0.0.1",
+            "port": emulated.port,
+            "request_timeout_s": 1.0,
+            "claim_write_permission": False,
+            "watchdog_preset_ms": None,
+            "verify_outputs": False,
+        }
+    )
+    clock = MonotonicClock()
+    client = GatewayClient(gateway=gw, station=cfg.station, clock=clock)
+    try:
+        deadline = time.monotonic() + SETTLE_S
+        reads = 0
+        while reads == 0 and time.monotonic() < deadline:  # the emulator starting up
+            try:
+                client.read_inputs(now_s=time.monotonic())
+                reads = 1
+            except GatewayError:
+                time.sleep(0.1)
+        assert reads == 1
+        tcp = clock.traffic.counts()["tcp"]
+        # The connection that answered is the newest entry (earlier attempts, if any,
+        # were refused before a byte went out).
+        key = list(tcp)[-1]
+        assert key.startswith("127.0.0.1:")
+        # FC 3, 10 registers. Request: MBAP (transaction 2, protocol 2, length 2, unit 1)
+        # + function 1 + address 2 + count 2 = 12 bytes. Answer: MBAP 7 + function 1 +
+        # byte count 1 + 10 x 2 data = 29 bytes.
+        assert tcp[key] == {"sent": 12, "read": 29}
+        client.write_outputs(now_s=time.monotonic(), word=0b0100)
+        # FC 6: MBAP 7 + function 1 + address 2 + value 2 = 12 bytes, echoed in full
+        assert clock.traffic.counts()["tcp"][key] == {"sent": 24, "read": 41}
+    finally:
+        client.close()
+        emulated.stop()
