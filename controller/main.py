@@ -2,8 +2,13 @@
 
 Exit codes: 0 clean stop (SIGTERM/SIGINT) or valid config with ``--check-config``;
 2 invalid config or arguments; 3 the controller could not start (e.g. CAN interface
-missing).  SIGUSR1 acknowledges the safe state (operator reset) when
-``safety.auto_recover`` is off.
+missing, or a served clock's time service unreachable); 4 the run ended on an error
+(e.g. a served clock lost its time service or the time protocol broke).  SIGUSR1
+acknowledges the safe state (operator reset) when ``safety.auto_recover`` is off.
+
+The clock is the config's ``clock:`` section (:func:`controller.clock.make_clock`):
+``monotonic`` in production, ``served`` under the rig's virtual time; every adapter
+gets the same one, and it is closed last (a served clock says ``bye``).
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import sys
 from collections.abc import Sequence
 from types import FrameType
 
-from controller.clock import MonotonicClock
+from controller.clock import Clock, make_clock
 from controller.config import ControllerConfig, load_config
 from controller.drives import DriveBus
 from controller.errors import ConfigError, ControllerError
@@ -64,13 +69,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.check_config:
         print(_summary(config))
         return 0
-    clock = MonotonicClock()
+    try:
+        clock = make_clock(config.clock)
+    except ControllerError as exc:
+        print(f"singulator-controller: clock: {exc}", file=sys.stderr)
+        return 3
+    try:
+        return _run(config, clock=clock, max_cycles=args.max_cycles)
+    finally:
+        clock.close()
+
+
+def _run(config: ControllerConfig, *, clock: Clock, max_cycles: int | None) -> int:
+    """Open the adapters on ``clock`` and run until stopped; the exit code."""
     try:
         log = EventLog(path=config.log.path)
     except ControllerError as exc:
         print(f"singulator-controller: {exc}", file=sys.stderr)
         return 3
-    gateway = GatewayClient(gateway=config.gateway, station=config.station)
+    gateway = GatewayClient(gateway=config.gateway, station=config.station, clock=clock)
     drives = DriveBus(config=config.can, singulation=config.singulation, clock=clock)
     try:
         drives.open()
@@ -98,7 +115,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.SIGUSR1: signal.signal(signal.SIGUSR1, on_acknowledge),
     }
     try:
-        runtime.run(max_cycles=args.max_cycles)
+        runtime.run(max_cycles=max_cycles)
+    except ControllerError as exc:
+        # The adapters' errors are handled per poll: what gets here ends the run, e.g.
+        # a served clock that lost its time service (the shutdown has run).
+        log.write({"event": "run_failed", "at_s": clock.now_s(), "error": str(exc)})
+        print(f"singulator-controller: run ended: {exc}", file=sys.stderr)
+        return 4
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)

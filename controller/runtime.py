@@ -467,6 +467,10 @@ class ControllerRuntime:
             self.gateway.write_outputs(now_s=now, word=0)
         except GatewayError as exc:
             self.log.write({"event": "gateway_error", "at_s": now, "error": str(exc)})
+        except ControllerError as exc:
+            # the clock itself failed (a served clock lost its time service): the write
+            # cannot wait for its answer; the run is ending on that error anyway
+            self.log.write({"event": "clock_error", "at_s": now, "error": str(exc)})
         self.gateway.close()
         try:
             self.drives.close()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -148,3 +149,23 @@ def test_missing_can_interface_exits_3_before_any_gateway_traffic(
     assert main(["--config", str(path)]) == 3
     assert "cannot open CAN socketcan:nosuchcan0" in capsys.readouterr().err
     assert server.requests == 0
+
+
+def test_a_served_clock_that_cannot_connect_exits_3(
+    server: GatewayServer, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = loopback_config(
+        tmp_path,
+        port=server.port,
+        can_interface="virtual",
+        can_channel=f"clock-{uuid.uuid4().hex}",
+    )
+    with socket.create_server(("127.0.0.1", 0)) as probe:
+        dead_port = probe.getsockname()[1]  # nothing listens there once closed
+    data = yaml.safe_load(path.read_text())
+    data["clock"] = {"kind": "served", "port": dead_port, "connect_timeout_s": 1.0}
+    path.write_text(yaml.safe_dump(data))
+    assert main(["--config", str(path)]) == 3
+    err = capsys.readouterr().err
+    assert f"time service 127.0.0.1:{dead_port}: cannot connect" in err
+    assert server.requests == 0  # nothing started
