@@ -29,16 +29,36 @@ set-point rising: that frame is the trigger instant).  Bit 4 stays up in the fol
 polls' frames until the drive acknowledges the set-point (statusword bit 12), then
 drops to 0x000F: a lost trigger frame is repeated by the next poll.
 
-Library seams: canopen's BaseNode402 state changes block (polling loops with their own
-``time.monotonic`` timeouts); they are only used at start-up and recovery, never inside
-the poll loop.  Heartbeats and EMCYs are taken from our own subscriptions, stamped with
-the runtime's injected clock, because canopen stamps them with the CAN frame's clock.
+Library seams (worked around here, and only here):
+
+- Every wait runs on the runtime's clock (docs/virtual-time.md "What the controller keeps
+  on its clock"), so none is kept on a library's wall clock.  canopen's BaseNode402 state
+  changes (its ``state`` setter and ``reset_from_fault``) poll with their own
+  ``time.monotonic`` timeouts and are not used: the CiA 402 walk to OPERATION ENABLED is
+  done here (:meth:`DriveBus._walk_to_enabled`), controlwords through RPDO1, each step
+  waited for on the clock in the statusword of TPDO1 (which BaseNode402 keeps in
+  ``tpdo_values``), within ``can.enable_timeout_s``.  The walk matches the rig's drive
+  (emulators/canbus/cia402_state_machine.py): fault reset is the rising bit 7 (0x0000
+  then 0x0080), then 0x0006 shutdown, 0x0007 switch on, 0x000F enable operation.  The
+  wait for a TPDO1 (``PdoMap.wait_for_reception`` is a wall-clock condition wait) counts
+  our own TPDO1 callback's calls instead, and canopen's SDO client, which waits for its
+  response with a wall-clock ``queue.get(timeout)``, gets a response wait on the clock
+  (:func:`_clocked_read_response`, its ``read_response`` with the same abort handling).
+  Left on canopen's wall clock: the retry delay after a failed CAN send.
+- Heartbeats and EMCYs are taken from our own subscriptions, stamped with the runtime's
+  injected clock, because canopen stamps them with the CAN frame's clock.
+- Counting for virtual time: after ``network.connect`` the bus is wrapped
+  (:class:`_CountingBus`) so that every frame handed to python-can is counted in
+  ``clock.traffic.can_sent``, and a listener added last to python-can's notifier counts
+  ``can_taken`` (it runs after canopen's listener, so a counted frame has been handled).
 """
 
 from __future__ import annotations
 
 import enum
 import math
+import queue
+import struct
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -48,9 +68,11 @@ import can
 import canopen
 from canopen.objectdictionary import ObjectDictionary, ODRecord, ODVariable, datatypes
 from canopen.profiles.p402 import BaseNode402
-from canopen.sdo.exceptions import SdoError
+from canopen.sdo.client import SdoClient
+from canopen.sdo.constants import RESPONSE_ABORTED
+from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError, SdoError
 
-from controller.clock import Clock
+from controller.clock import Clock, Traffic
 from controller.config import CanConfig, SingulationConfig
 from controller.core import DriveActuals
 from controller.drive_health import DataAgeReading
@@ -70,6 +92,135 @@ MODE_PROFILE_VELOCITY = 3
 NMT_BOOT_UP = 0x00
 NMT_OPERATIONAL = 0x05
 NMT_BAD_HEARTBEATS = 2
+CW_DISABLE_VOLTAGE = 0x0000
+CW_FAULT_RESET = 0x0080
+CW_SHUTDOWN = 0x0006
+CW_SWITCH_ON = 0x0007
+SDO_POLL_S = 0.0005
+"""How often (clock s) an SDO request looks for its response."""
+STATE_POLL_S = 0.001
+"""How often (clock s) a wait for a TPDO1 or a CiA 402 state looks at the statusword."""
+MAX_WALK_STEPS = 8
+"""CiA 402 states a walk to OPERATION ENABLED may pass (FAULT to it is five)."""
+
+
+class State402(enum.StrEnum):
+    """The CiA 402 states as the statusword shows them (BaseNode402's names)."""
+
+    NOT_READY_TO_SWITCH_ON = "NOT READY TO SWITCH ON"
+    SWITCH_ON_DISABLED = "SWITCH ON DISABLED"
+    READY_TO_SWITCH_ON = "READY TO SWITCH ON"
+    SWITCHED_ON = "SWITCHED ON"
+    OPERATION_ENABLED = "OPERATION ENABLED"
+    QUICK_STOP_ACTIVE = "QUICK STOP ACTIVE"
+    FAULT_REACTION_ACTIVE = "FAULT REACTION ACTIVE"
+    FAULT = "FAULT"
+    UNKNOWN = "UNKNOWN"
+
+
+_STATE_BITS: tuple[tuple[State402, int, int], ...] = (
+    (State402.NOT_READY_TO_SWITCH_ON, 0x4F, 0x00),
+    (State402.SWITCH_ON_DISABLED, 0x4F, 0x40),
+    (State402.READY_TO_SWITCH_ON, 0x6F, 0x21),
+    (State402.SWITCHED_ON, 0x6F, 0x23),
+    (State402.OPERATION_ENABLED, 0x6F, 0x27),
+    (State402.QUICK_STOP_ACTIVE, 0x6F, 0x07),
+    (State402.FAULT_REACTION_ACTIVE, 0x4F, 0x0F),
+    (State402.FAULT, 0x4F, 0x08),
+)
+"""Statusword mask and value of each state (CiA 402 table 30)."""
+
+WALK_COMMANDS: dict[State402, tuple[int, ...]] = {
+    State402.FAULT: (CW_DISABLE_VOLTAGE, CW_FAULT_RESET),  # rising bit 7: transition 15
+    State402.FAULT_REACTION_ACTIVE: (),  # the drive goes on to FAULT by itself (14)
+    State402.NOT_READY_TO_SWITCH_ON: (),  # self-test, then SWITCH ON DISABLED (1)
+    State402.QUICK_STOP_ACTIVE: (CW_DISABLE_VOLTAGE,),  # transition 12
+    State402.SWITCH_ON_DISABLED: (CW_SHUTDOWN,),  # transition 2
+    State402.READY_TO_SWITCH_ON: (CW_SWITCH_ON,),  # transition 3
+    State402.SWITCHED_ON: (CW_ENABLE_OPERATION,),  # transition 4
+}
+"""The controlwords sent in each state on the way to OPERATION ENABLED."""
+
+
+def state_402(statusword: int) -> State402:
+    """The CiA 402 state a statusword shows."""
+    for state, mask, bits in _STATE_BITS:
+        if statusword & mask == bits:
+            return state
+    return State402.UNKNOWN
+
+
+class _CountingBus(can.BusABC):
+    """Forwards to python-can's bus and counts every frame sent into the traffic.
+
+    Assigned to ``network.bus`` after connecting: canopen sends through it, while the
+    notifier goes on reading the bus it was given.
+    """
+
+    def __init__(self, bus: can.BusABC, traffic: Traffic) -> None:
+        super().__init__(channel=bus.channel_info)
+        self.channel_info = bus.channel_info
+        self._bus = bus
+        self._traffic = traffic
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send on the real bus; counted once python-can has taken the frame."""
+        self._bus.send(msg, timeout)
+        self._traffic.note_can_sent()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return self._bus.recv(timeout), True
+
+    def shutdown(self) -> None:
+        """Shut down the real bus too."""
+        super().shutdown()
+        self._bus.shutdown()
+
+
+class _TakenCounter(can.Listener):
+    """The notifier's last listener: counts every frame all listeners have handled."""
+
+    def __init__(self, traffic: Traffic) -> None:
+        self._traffic = traffic
+
+    def on_message_received(self, msg: can.Message) -> None:
+        del msg
+        self._traffic.note_can_taken()
+
+    def stop(self) -> None:
+        """Nothing to release."""
+
+
+def _clocked_read_response(
+    sdo: SdoClient, *, clock: Clock, stop: threading.Event
+) -> Callable[[], bytes]:
+    """canopen's ``SdoClient.read_response`` with its wait on ``clock``: the response
+    queue polled every ``SDO_POLL_S`` until ``sdo.RESPONSE_TIMEOUT`` (clock s).
+
+    As the stock one: no response raises ``SdoCommunicationError("No SDO response
+    received")``, an abort response ``SdoAbortedError`` with its code.  The queue is
+    looked up at every poll (``request_response`` replaces it).
+    """
+
+    def read_response() -> bytes:
+        deadline_s = clock.now_s() + float(sdo.RESPONSE_TIMEOUT)
+        while True:
+            try:
+                response = bytes(sdo.responses.get_nowait())
+            except queue.Empty:
+                now_s = clock.now_s()
+                if now_s >= deadline_s or not clock.sleep_until(
+                    min(deadline_s, now_s + SDO_POLL_S), stop
+                ):
+                    raise SdoCommunicationError("No SDO response received") from None
+                continue
+            (command,) = struct.unpack_from("B", response)
+            if command == RESPONSE_ABORTED:
+                (abort_code,) = struct.unpack_from("<L", response, 4)
+                raise SdoAbortedError(abort_code)
+            return response
+
+    return read_response
 
 
 class DriveRole(enum.StrEnum):
@@ -212,6 +363,7 @@ class _DriveState:
     rebooted: bool = False
     last_tpdo_at_s: float | None = None
     last_position_at_s: float | None = None
+    tpdo1_received: int = 0
     echo: _Echo = field(default_factory=_Echo)
 
 
@@ -233,7 +385,8 @@ class DriveBus:
     Args:
         config: the ``can`` section.
         singulation: for the finger pitch (position units).
-        clock: the runtime's clock; used to stamp heartbeats and EMCYs.
+        clock: the runtime's clock: it stamps heartbeats, EMCYs and TPDOs, every wait
+            runs on it, and the frames are counted into its traffic.
 
     All methods raise :class:`~controller.errors.DriveError` on bus or drive errors.
     """
@@ -242,6 +395,7 @@ class DriveBus:
         self._config = config
         self._pitch = singulation.finger_pitch_counts
         self._clock = clock
+        self._stop = threading.Event()  # for the clock's waits; never set: they time out
         self._lock = threading.Lock()
         self._network: canopen.Network | None = None
         self._drives: dict[DriveRole, _DriveState] = {}
@@ -259,6 +413,7 @@ class DriveBus:
             network.connect(interface=cfg.interface, channel=cfg.channel, **kwargs)
         except (can.CanError, OSError, ValueError, TypeError) as exc:
             raise DriveError(f"cannot open CAN {cfg.interface}:{cfg.channel}: {exc}") from exc
+        self._count_traffic(network)
         self._network = network
         for role, node_id in (
             (DriveRole.C1, cfg.c1_node_id),
@@ -271,12 +426,24 @@ class DriveBus:
             node = BaseNode402(node_id, od)  # type: ignore[no-untyped-call]
             network.add_node(node)
             node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout_s
+            # canopen's own response wait is on its wall clock: ours is on the clock
+            node.sdo.read_response = _clocked_read_response(
+                node.sdo, clock=self._clock, stop=self._stop
+            )
             node.tpdo.read(from_od=True)  # type: ignore[no-untyped-call]
             node.rpdo.read(from_od=True)  # type: ignore[no-untyped-call]
             state = _DriveState(role=role, node=node)
             self._drives[role] = state
             network.subscribe(0x700 + node_id, self._heartbeat_callback(state))
             node.emcy.add_callback(self._emcy_callback(state))
+
+    def _count_traffic(self, network: canopen.Network) -> None:
+        """Count the frames sent (the bus wrapped) and taken in (a listener added last)."""
+        traffic = self._clock.traffic
+        if network.bus is None or network.notifier is None:
+            raise DriveError("CAN network not connected: nothing to count on")
+        network.bus = _CountingBus(network.bus, traffic)
+        network.notifier.add_listener(_TakenCounter(traffic))
 
     def _heartbeat_callback(self, state: _DriveState) -> Callable[[int, bytearray, float], None]:
         def on_heartbeat(can_id: int, data: bytearray, timestamp: float) -> None:
@@ -307,6 +474,7 @@ class DriveBus:
                     state.last_position_at_s = now_s
                     return
                 state.last_tpdo_at_s = now_s
+                state.tpdo1_received += 1
                 echo = state.echo
                 if echo.phase is None or echo.answered_at_s is not None:
                     return
@@ -366,17 +534,17 @@ class DriveBus:
             node.rpdo[1]["Controlword"].raw = 0x0000
             node.nmt.state = "OPERATIONAL"
             if not state.state_machine_ready:
-                # Once per node: it subscribes the TPDOs and adds BaseNode402's callback.
+                # Once per node: it subscribes the TPDOs and adds BaseNode402's callback
+                # (it keeps the statusword in tpdo_values), then ours.
                 node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
                 node.tpdo[1].add_callback(self._tpdo_callback(state))
                 if role is not DriveRole.SINGULATOR:
                     node.tpdo[2].add_callback(self._tpdo_callback(state, carries_position=True))
                 state.state_machine_ready = True
-            # BaseNode402 reads the state from the last TPDO: wait for a fresh one so it
+            # The walk reads the state from the last TPDO1: wait for a fresh one so it
             # does not start from a stale or all-zero ("not ready") statusword.
-            if node.tpdo[1].wait_for_reception(timeout=cfg.enable_timeout_s) is None:
-                raise DriveError(f"{role.value} (node {node.id}): no TPDO1 received")
-            node.state = "OPERATION ENABLED"
+            self._wait_for_tpdo1(state, since=state.tpdo1_received)
+            self._walk_to_enabled(state)
         except (SdoError, RuntimeError, ValueError, can.CanError) as exc:
             raise DriveError(f"{role.value} (node {node.id}): enable failed: {exc}") from exc
         with self._lock:
@@ -604,12 +772,14 @@ class DriveBus:
         """Fault reset (controlword bit 7 rising) and re-enable every drive.
 
         A drive that rebooted (boot-up frame after start) or whose heartbeat shows it
-        not OPERATIONAL is configured and enabled from scratch instead.
+        not OPERATIONAL is configured and enabled from scratch instead.  A drive that
+        sent an EMCY whose last TPDO1 does not show a fault yet is judged by a fresh
+        TPDO1 first (the EMCY may arrive before the TPDO that shows FAULT).
 
-        Blocking (BaseNode402 state changes), used only from the safe state.  canopen's
-        ``reset_from_fault`` first waits its whole timeout for the fault to clear before
-        it sends the rising edge (its own FIXME), so the edge 0x0000 -> 0x0080 is sent
-        here and BaseNode402 only does the state machine afterwards.
+        Blocking (the CiA 402 walk, each step on the clock), used only from the safe
+        state.  canopen's ``reset_from_fault`` is not used: it first waits its whole
+        timeout for the fault to clear before it sends the rising edge (its own FIXME),
+        on its own wall clock.
         """
         for state in self._drives.values():
             with self._lock:
@@ -619,21 +789,89 @@ class DriveBus:
             if restart or not state.started:
                 self._start_one(state)
                 continue
+            seen = state_402(self.statusword(state.role))
+            if seen is State402.OPERATION_ENABLED and not had_emcy:
+                continue
             node = state.node
             try:
                 if state.role is DriveRole.SINGULATOR:
                     node.rpdo[1]["Target position"].raw = state.target
                 else:
                     node.rpdo[1]["Target velocity"].raw = 0
-                # The EMCY may arrive before the TPDO that shows FAULT: reset on either.
-                if had_emcy or node.is_faulted():  # type: ignore[no-untyped-call]
-                    node.controlword = 0x0000
-                    node.controlword = 0x0080
-                    deadline = self._clock.now_s() + self._config.enable_timeout_s
-                    while self._clock.now_s() < deadline:
-                        node.tpdo[1].wait_for_reception(timeout=self._config.sdo_timeout_s)
-                        if not node.is_faulted():  # type: ignore[no-untyped-call]
-                            break
-                node.state = "OPERATION ENABLED"
+                if had_emcy and seen not in (State402.FAULT, State402.FAULT_REACTION_ACTIVE):
+                    self._wait_for_tpdo1(state, since=state.tpdo1_received)
+                self._walk_to_enabled(state)
             except (SdoError, RuntimeError, ValueError, can.CanError) as exc:
                 raise DriveError(f"{state.role.value}: fault reset failed: {exc}") from exc
+
+    # -- the CiA 402 walk, on the clock ---------------------------------------------
+
+    def _wait_on_clock(self, done: Callable[[], bool], *, timeout_s: float) -> bool:
+        """Poll ``done`` every ``STATE_POLL_S`` on the clock for up to ``timeout_s``."""
+        deadline_s = self._clock.now_s() + timeout_s
+        while not done():
+            now_s = self._clock.now_s()
+            if now_s >= deadline_s or not self._clock.sleep_until(
+                min(deadline_s, now_s + STATE_POLL_S), self._stop
+            ):
+                return done()
+        return True
+
+    def _wait_for_tpdo1(self, state: _DriveState, *, since: int) -> None:
+        """Wait for a TPDO1 after the ``since``-th (within ``can.enable_timeout_s``)."""
+        timeout_s = self._config.enable_timeout_s
+        if not self._wait_on_clock(lambda: state.tpdo1_received > since, timeout_s=timeout_s):
+            raise DriveError(
+                f"{state.role.value} (node {state.node.id}): no TPDO1 received within {timeout_s} s"
+            )
+
+    def _walk_to_enabled(self, state: _DriveState) -> None:
+        """CiA 402 from the statusword's state to OPERATION ENABLED.
+
+        In each state the controlwords of :data:`WALK_COMMANDS` go out by RPDO1, then
+        the walk waits on the clock for the statusword to show another state, at most
+        ``can.enable_timeout_s``; a TPDO still in flight shows the old state, so only a
+        new one counts.
+
+        Raises:
+            DriveError: a step timed out (naming the state the drive stayed in), an
+                unknown statusword, or no OPERATION ENABLED after ``MAX_WALK_STEPS``.
+        """
+        where = f"{state.role.value} (node {state.node.id})"
+        seen = state_402(self.statusword(state.role))
+        path = [seen.value]
+        for _ in range(MAX_WALK_STEPS):
+            if seen is State402.OPERATION_ENABLED:
+                return
+            commands = WALK_COMMANDS.get(seen)
+            if commands is None:
+                raise DriveError(
+                    f"{where}: statusword 0x{self.statusword(state.role):04X} shows no "
+                    "CiA 402 state; cannot enable"
+                )
+            for controlword in commands:
+                state.node.rpdo[1]["Controlword"].raw = controlword
+                self._transmit(state)
+            seen = self._wait_for_change(state, from_state=seen, commands=commands)
+            path.append(seen.value)
+        raise DriveError(
+            f"{where}: no OPERATION ENABLED after {MAX_WALK_STEPS} CiA 402 steps: "
+            + " -> ".join(path)
+        )
+
+    def _wait_for_change(
+        self, state: _DriveState, *, from_state: State402, commands: tuple[int, ...]
+    ) -> State402:
+        """The state the statusword shows once it leaves ``from_state``."""
+        timeout_s = self._config.enable_timeout_s
+        if not self._wait_on_clock(
+            lambda: state_402(self.statusword(state.role)) is not from_state,
+            timeout_s=timeout_s,
+        ):
+            sent = ", ".join(f"0x{cw:04X}" for cw in commands) or "nothing (automatic)"
+            raise DriveError(
+                f"{state.role.value} (node {state.node.id}): still {from_state.value} "
+                f"(statusword 0x{self.statusword(state.role):04X}) {timeout_s} s after "
+                f"controlword {sent}"
+            )
+        return state_402(self.statusword(state.role))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import socket
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -9,12 +11,14 @@ from dataclasses import dataclass
 
 import canopen
 import pytest
+from canopen.sdo.exceptions import SdoAbortedError
 from hypothesis import given
 from hypothesis import strategies as st
 
 from controller.clock import MonotonicClock
 from controller.config import CanConfig
 from controller.drives import DriveBus, DriveRole, unwrap_int32
+from controller.errors import DriveError
 from tests.controller import helpers
 from tests.controller.fakes import FakeDrive
 from tests.controller.helpers import plant_config
@@ -311,3 +315,143 @@ def test_position_is_carried_from_its_tpdo_to_the_instant_asked_for(bench: Bench
     assert far.position_received_m < at_now  # as received, not carried
     assert far.position_m - at_now <= 0.3 * 0.25 + 1e-9
     assert far.position_m - at_now == pytest.approx(0.3 * (0.25 - 0.05), abs=0.3 * 0.05)
+
+
+class LeapingClock:
+    """The monotonic clock until :attr:`leaping` is set; from then on every sleep jumps
+    straight to its instant, taking no wall time (a wait that nothing answers ends at
+    once, after its full length on this clock)."""
+
+    def __init__(self) -> None:
+        self._wall = MonotonicClock()
+        self.traffic = self._wall.traffic
+        self.offset_s = 0.0
+        self.leaping = False
+
+    def now_s(self) -> float:
+        return self._wall.now_s() + self.offset_s
+
+    def sleep_until(self, at_s: float, stop: threading.Event) -> bool:
+        if not self.leaping:
+            return self._wall.sleep_until(at_s - self.offset_s, stop)
+        self.offset_s += max(0.0, at_s - self.now_s())
+        return not stop.is_set()
+
+    def wait_readable(self, sock: socket.socket, deadline_s: float, stop: threading.Event) -> bool:
+        return self._wall.wait_readable(sock, deadline_s - self.offset_s, stop)
+
+
+def can_config(channel: str, **over: object) -> CanConfig:
+    return CanConfig.model_validate(
+        {
+            **plant_config().can.model_dump(),
+            "interface": "virtual",
+            "channel": channel,
+            "bitrate": None,
+            **over,
+        }
+    )
+
+
+def record_controlwords(bench: Bench) -> dict[DriveRole, list[int]]:
+    """Every controlword the controller sends each drive by RPDO1, seen on the bus."""
+    sent: dict[DriveRole, list[int]] = {role: [] for role in bench.drives}
+    for role, drive in bench.drives.items():
+
+        def on_rpdo1(
+            can_id: int, data: bytearray, timestamp: float, role: DriveRole = role
+        ) -> None:
+            del can_id, timestamp
+            sent[role].append(int.from_bytes(data[:2], "little"))
+
+        bench.network.subscribe(0x200 + drive.node_id, on_rpdo1)
+    return sent
+
+
+def test_the_402_walk_sends_each_transition_once(bench: Bench) -> None:
+    sent = record_controlwords(bench)
+    bench.bus.start()
+    for role, drive in bench.drives.items():
+        assert drive.statusword & 0x6F == 0x27, role
+        # from SWITCH ON DISABLED: shutdown, switch on, enable operation
+        assert wait_for(lambda role=role: sent[role] == [0x0006, 0x0007, 0x000F]), sent
+    for words in sent.values():
+        words.clear()
+    bench.drives[DriveRole.C1].fault()
+    assert wait_for(
+        lambda: bench.bus.actuals(DriveRole.C1, now_s=time.monotonic()).fault is not None
+    )
+    assert wait_for(lambda: bench.bus.statusword(DriveRole.C1) & 0x4F == 0x08)  # FAULT shown
+    bench.bus.reset_faults()
+    assert bench.drives[DriveRole.C1].statusword & 0x6F == 0x27
+    # the rising bit 7, then the walk; the drives that were enabled get nothing
+    assert wait_for(lambda: sent[DriveRole.C1] == [0x0000, 0x0080, 0x0006, 0x0007, 0x000F])
+    assert sent[DriveRole.C2] == sent[DriveRole.SINGULATOR] == []
+
+
+def test_a_drive_that_never_answers_the_reset_fails_on_the_clock() -> None:
+    channel = f"leap-{uuid.uuid4().hex}"
+    network = canopen.Network()
+    network.connect(interface="virtual", channel=channel)
+    drives = [
+        FakeDrive(network=network, role=role, node_id=node_id)
+        for role, node_id in ((DriveRole.C1, 1), (DriveRole.C2, 2), (DriveRole.SINGULATOR, 3))
+    ]
+    clock = LeapingClock()
+    cfg = plant_config()
+    bus = DriveBus(
+        config=can_config(channel, enable_timeout_s=30.0),
+        singulation=cfg.singulation,
+        clock=clock,
+    )
+    try:
+        bus.open()
+        bus.start()
+        c2 = drives[1]
+        c2.fault()
+        assert wait_for(lambda: bus.statusword(DriveRole.C2) & 0x4F == 0x08)
+        with c2.lock:
+            c2.deaf = True  # it no longer takes RPDOs: the reset edge is never seen
+        clock.leaping = True
+        wall_started, clock_started = time.monotonic(), clock.now_s()
+        with pytest.raises(DriveError, match=r"c2 \(node 2\): still FAULT .* 30.0 s after"):
+            bus.reset_faults()
+        # the 30 s timeout ran on the clock, not on the wall
+        assert clock.now_s() - clock_started >= 30.0
+        assert time.monotonic() - wall_started < 10.0
+    finally:
+        bus.close()
+        for drive in drives:
+            drive.close()
+        network.disconnect()
+
+
+def test_the_sdo_response_timeout_runs_on_the_clock() -> None:
+    channel = f"nodrives-{uuid.uuid4().hex}"
+    clock = LeapingClock()
+    clock.leaping = True
+    bus = DriveBus(
+        config=can_config(channel, sdo_timeout_s=60.0),
+        singulation=plant_config().singulation,
+        clock=clock,
+    )
+    try:
+        bus.open()
+        wall_started, clock_started = time.monotonic(), clock.now_s()
+        with pytest.raises(DriveError, match="No SDO response received"):
+            bus.start()  # nobody on this bus answers the first SDO request
+        wall_s = time.monotonic() - wall_started
+        assert wall_s < 10.0
+        # one request, its whole timeout on the clock (plus the wall time it took)
+        assert 60.0 <= clock.now_s() - clock_started <= 60.0 + wall_s + 0.01
+    finally:
+        bus.close()
+
+
+def test_an_sdo_abort_is_raised_as_canopen_does(bench: Bench) -> None:
+    bench.bus.start()
+    node = bench.bus._drives[DriveRole.C1].node
+    with pytest.raises(SdoAbortedError) as info:
+        node.sdo.upload(0x2345, 0)  # not in the drive's dictionary
+    assert info.value.code == 0x0602_0000  # "object does not exist" (CiA 301)
+    assert node.sdo.upload(0x6060, 0) == bytes([3])  # and the next request goes through

@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import can
 import canopen
 import pytest
 import yaml
@@ -21,6 +22,7 @@ from pymodbus.client import ModbusTcpClient
 from controller.clock import MonotonicClock
 from controller.config import CanConfig, with_endpoints
 from controller.drives import DriveBus, DriveRole
+from emulators.canbus.hub import CanFrame
 from tests.canbus.conftest import HubHandle, Peer, python_peer, start_hub, stop_hub
 from tests.controller import helpers
 from tests.controller.fakes import REPO, EmulatedGateway
@@ -171,4 +173,77 @@ def test_unchanged_controller_process_runs_against_the_emulated_station(tmp_path
             proc.wait(timeout=5.0)
         gateway.stop()
         drives.stop()
+        stop_hub(hub)
+
+
+def test_the_402_walk_matches_the_emulated_drives(emulated: tuple[DriveBus, HubHandle]) -> None:
+    bus, hub = emulated
+    frames: list[CanFrame] = []
+    hub.call(lambda: hub.hub.add_tap(frames.append))
+
+    def controlwords(node_id: int) -> list[int]:
+        return [
+            int.from_bytes(f.data[:2], "little")
+            for f in list(frames)
+            if f.can_id == 0x200 + node_id
+        ]
+
+    bus.start()
+    for role in DriveRole:
+        assert bus.statusword(role) & 0x6F == 0x27, role  # OPERATION ENABLED
+    # from SWITCH ON DISABLED (after NMT start): one controlword per transition, none refused
+    assert wait_for(lambda: all(controlwords(n) == [0x0006, 0x0007, 0x000F] for n in (1, 2, 3)))
+    inject(hub, node_id=2, value=1)  # overcurrent trip: fault reaction, then FAULT
+    assert wait_for(lambda: bus.statusword(DriveRole.C2) & 0x4F == 0x08)
+    bus.reset_faults()
+    assert bus.statusword(DriveRole.C2) & 0x6F == 0x27
+    assert wait_for(
+        lambda: controlwords(2)[3:] == [0x0000, 0x0080, 0x0006, 0x0007, 0x000F]
+    )  # the rising bit 7 (transition 15), then 2, 3, 4
+    assert controlwords(1) == controlwords(3) == [0x0006, 0x0007, 0x000F]
+
+
+def test_every_frame_is_counted_sent_and_taken_in() -> None:
+    # The hub delivers each frame to every client but its sender: what the controller
+    # takes in is what the other client sent; what it sends, the hub receives from it.
+    hub = start_hub()
+    frames: list[CanFrame] = []
+    hub.call(lambda: hub.hub.add_tap(frames.append))
+    cfg = plant_config()
+    can_cfg = CanConfig.model_validate(
+        {
+            **cfg.can.model_dump(),
+            "interface": "socketcand",
+            "channel": "can0",
+            "bitrate": None,
+            "options": {"host": "127.0.0.1", "port": hub.port},
+        }
+    )
+    clock = MonotonicClock()
+    bus = DriveBus(config=can_cfg, singulation=cfg.singulation, clock=clock)
+    other: can.BusABC | None = None
+    try:
+        bus.open()
+        bus.command_speeds(c1_speed_m_s=0.1, c2_speed_m_s=0.2)  # RPDO1 of C1 and C2
+        assert wait_for(lambda: any(f.can_id == 0x202 for f in list(frames)))
+        controller = next(f.sender for f in frames if f.can_id == 0x201)
+        other = can.Bus(
+            interface="socketcand", host="127.0.0.1", port=hub.port, channel="can0", tcp_tune=True
+        )
+        for k in range(40):  # frames nobody subscribes to, and heartbeats canopen handles
+            other.send(can.Message(arbitration_id=0x123, data=[k], is_extended_id=False))
+            other.send(can.Message(arbitration_id=0x701, data=[0x05], is_extended_id=False))
+
+        def delivered_to_controller() -> int:
+            return sum(1 for f in list(frames) if f.sender != controller)
+
+        assert wait_for(lambda: delivered_to_controller() == 80)
+        assert wait_for(lambda: clock.traffic.counts()["can_taken"] == 80)
+        counts = clock.traffic.counts()
+        assert counts["can_taken"] == delivered_to_controller() == 80
+        assert counts["can_sent"] == sum(1 for f in frames if f.sender == controller) == 2
+    finally:
+        if other is not None:
+            other.shutdown()
+        bus.close()
         stop_hub(hub)
