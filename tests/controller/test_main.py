@@ -9,10 +9,12 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -169,3 +171,84 @@ def test_a_served_clock_that_cannot_connect_exits_3(
     err = capsys.readouterr().err
     assert f"time service 127.0.0.1:{dead_port}: cannot connect" in err
     assert server.requests == 0  # nothing started
+
+
+class GrantingTimeService:
+    """A time service that grants every wait at once: a sleep at its instant, a socket
+    wait as readable at the current instant (the loopback server answers in well under
+    the 30 ms of pymodbus' own read). Records what the controller sent."""
+
+    def __init__(self) -> None:
+        self.listener = socket.create_server(("127.0.0.1", 0))
+        self.port = self.listener.getsockname()[1]
+        self.messages: list[dict[str, Any]] = []
+        self._thread = threading.Thread(target=self._serve, name="granting-time-service")
+        self._thread.start()
+
+    def _serve(self) -> None:
+        self.listener.settimeout(15.0)  # a controller that never comes: end anyway
+        try:
+            conn, _ = self.listener.accept()
+        except TimeoutError:
+            return
+        conn.settimeout(None)
+        now_s = 0.0
+        with conn, conn.makefile("rwb") as stream:
+            for raw in stream:
+                message = json.loads(raw)
+                self.messages.append(message)
+                reply: dict[str, Any] | None = None
+                if message["op"] == "hello":
+                    reply = {"op": "time", "t": now_s, "expect_can": 0}
+                elif message["op"] == "wait":
+                    if message["sock"] is None:
+                        now_s = max(now_s, message["until"])
+                    readable = message["sock"] is not None
+                    reply = {"op": "grant", "seq": message["seq"], "t": now_s, "expect_can": 0}
+                    reply["readable"] = readable
+                if reply is not None:
+                    stream.write((json.dumps(reply) + "\n").encode())
+                    stream.flush()
+
+    def close(self) -> None:
+        self._thread.join(15.0)
+        self.listener.close()
+
+
+def test_the_controller_runs_on_a_served_clock(server: GatewayServer, tmp_path: Path) -> None:
+    service = GrantingTimeService()
+    try:
+        path = loopback_config(
+            tmp_path,
+            port=server.port,
+            can_interface="virtual",
+            can_channel=f"served-{uuid.uuid4().hex}",
+        )
+        data = yaml.safe_load(path.read_text())
+        data["clock"] = {"kind": "served", "port": service.port}
+        path.write_text(yaml.safe_dump(data))
+        assert main(["--config", str(path), "--max-cycles", "5"]) == 0
+    finally:
+        service.close()
+    assert len(server.writes) == 6  # 5 polls and the shutdown's 0, as on the wall clock
+    ops = [m["op"] for m in service.messages]
+    assert (ops[0], ops[1], ops[-1]) == ("hello", "ack", "bye")
+    waits = [m for m in service.messages if m["op"] == "wait"]
+    assert [m["seq"] for m in waits] == list(range(1, len(waits) + 1))
+    # every Modbus answer was waited for on the clock, on the gateway connection
+    socket_waits = [m for m in waits if m["sock"] is not None]
+    assert len(socket_waits) >= 11  # 5 reads, 5 writes, the shutdown write (+ the claim)
+    assert all(m["sock"].startswith("127.0.0.1:") for m in socket_waits)
+    last = socket_waits[-1]
+    assert last["counts"]["tcp"][last["sock"]]["sent"] > 0
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    stopped = events[-1]
+    assert stopped["event"] == "controller_stopped"
+    assert stopped["cycles"] == 5
+    # virtual time, whatever the wall clock did meanwhile: the first poll at 0 waits
+    # 0.05 s for the absent drives' SDO answer, the second starts at once at 0.05 (late
+    # for its 0.04 slot), then 0.08, 0.12, 0.16; the shutdown waits for nothing but the
+    # gateway, which answers within the same instant
+    started = next(e for e in events if e["event"] == "drives_start_failed")
+    assert started["at_s"] == 0.0
+    assert stopped["at_s"] == pytest.approx(0.16, abs=1e-12)
