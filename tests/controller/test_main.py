@@ -178,9 +178,10 @@ class GrantingTimeService:
     wait as readable at the current instant (the loopback server answers in well under
     the 30 ms of pymodbus' own read). Records what the controller sent."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, hang_up_after_waits: int | None = None) -> None:
         self.listener = socket.create_server(("127.0.0.1", 0))
         self.port = self.listener.getsockname()[1]
+        self.hang_up_after_waits = hang_up_after_waits
         self.messages: list[dict[str, Any]] = []
         self._thread = threading.Thread(target=self._serve, name="granting-time-service")
         self._thread.start()
@@ -201,6 +202,8 @@ class GrantingTimeService:
                 if message["op"] == "hello":
                     reply = {"op": "time", "t": now_s, "expect_can": 0}
                 elif message["op"] == "wait":
+                    if message["seq"] == self.hang_up_after_waits:
+                        return  # the rig goes away in the middle of the run
                     if message["sock"] is None:
                         now_s = max(now_s, message["until"])
                     readable = message["sock"] is not None
@@ -252,3 +255,27 @@ def test_the_controller_runs_on_a_served_clock(server: GatewayServer, tmp_path: 
     started = next(e for e in events if e["event"] == "drives_start_failed")
     assert started["at_s"] == 0.0
     assert stopped["at_s"] == pytest.approx(0.16, abs=1e-12)
+
+
+def test_a_time_service_lost_in_the_run_ends_it_with_exit_4(
+    server: GatewayServer, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    service = GrantingTimeService(hang_up_after_waits=20)
+    try:
+        path = loopback_config(
+            tmp_path,
+            port=server.port,
+            can_interface="virtual",
+            can_channel=f"lost-{uuid.uuid4().hex}",
+        )
+        data = yaml.safe_load(path.read_text())
+        data["clock"] = {"kind": "served", "port": service.port}
+        path.write_text(yaml.safe_dump(data))
+        assert main(["--config", str(path)]) == 4
+    finally:
+        service.close()
+    assert "time service 127.0.0.1:" in capsys.readouterr().err
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    names = [e["event"] for e in events]
+    assert names[-2:] == ["controller_stopped", "run_failed"]  # the shutdown ran first
+    assert "closed the connection (EOF)" in events[-1]["error"]
