@@ -830,8 +830,8 @@ class DriveBus:
 
         In each state the controlwords of :data:`WALK_COMMANDS` go out by RPDO1, then
         the walk waits on the clock for the statusword to show another state, at most
-        ``can.enable_timeout_s``; a TPDO still in flight shows the old state, so only a
-        new one counts.
+        ``can.enable_timeout_s`` (a TPDO1 sent before the drive took the command shows
+        the old state and does not end the wait); from there it goes on.
 
         Raises:
             DriveError: a step timed out (naming the state the drive stayed in), an

@@ -38,16 +38,16 @@ The request timeout runs on the runtime's clock (docs/virtual-time.md "What the
 controller keeps on its clock"): the sync client's ``send`` and ``recv`` (what its
 transaction manager calls for every request) are its one seam, taken by
 :class:`_ClockedTcpClient`.  At ``send`` the request's deadline is the clock's now plus
-``gateway.request_timeout_s``; at ``recv`` the clock's :meth:`~controller.clock.Clock.
-wait_readable` waits for the answer until that deadline: no answer by then is returned
-as pymodbus' own ``recv`` returns it at its timeout (no bytes), so the transaction
-manager raises its "no response" ModbusIOException as before.  With the production
-clock that wait is ``select`` with the time left, as pymodbus' own.  Both count the
-bytes into ``clock.traffic.tcp`` (per connection, by local address), which the served
-clock reports to the rig.  What is left on pymodbus' wall clock: an answer split into
-several TCP segments, whose rest comes later than the timeout of wall time after its
-first bytes, is cut off (its transaction manager's own deadline); on loopback and a
-gateway that writes each answer at once this does not happen.
+``gateway.request_timeout_s``; at ``recv`` the clock's ``wait_readable`` waits for the
+answer until that deadline.  No answer by then is returned as pymodbus' own ``recv``
+returns it at its timeout (no bytes), so the transaction manager raises its "no
+response" ModbusIOException as before.  With the production clock that wait is
+``select`` with the time left, as pymodbus' own.  Both count the bytes into
+``clock.traffic.tcp`` (per connection, by local address), which the served clock reports
+to the rig.  Left on pymodbus' wall clock: the TCP connect, and an answer split into
+several TCP segments whose rest comes more than the timeout of wall time after its
+first bytes is cut off (its transaction manager's own deadline); on loopback, with a
+gateway that writes each answer at once, that does not happen.
 """
 
 from __future__ import annotations
