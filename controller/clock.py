@@ -139,6 +139,11 @@ class Clock(Protocol):
         ``deadline_s``: True when readable; False at the deadline or when stopped."""
         ...
 
+    def on_frame(self, stamp_s: float | None) -> None:
+        """The CAN notifier thread is about to hand on a frame the bus stamped
+        ``stamp_s`` (None: it has been handed on)."""
+        ...
+
 
 def _select_readable(sock: socket.socket, timeout_s: float) -> bool:
     """``select`` on one socket; a closed socket counts as readable (its read fails)."""
@@ -180,6 +185,9 @@ class MonotonicClock:
                 return True
         return False
 
+    def on_frame(self, stamp_s: float | None) -> None:
+        """Frames are stamped with this clock when they are handled: nothing to note."""
+
     def close(self) -> None:
         """Nothing to release (a served clock has a connection to close)."""
 
@@ -202,6 +210,7 @@ class ServedClock:
         self.traffic = Traffic()
         self._where = f"time service {host}:{port}"
         self._now_s = 0.0
+        self._frame = threading.local()  # the notifier thread's frame being handed on
         self._seq = 0
         self._buffer = bytearray()
         self._lock = threading.Lock()
@@ -242,8 +251,18 @@ class ServedClock:
     # -- the Clock protocol ---------------------------------------------------------
 
     def now_s(self) -> float:
-        """The virtual time (s) the rig last gave."""
-        return self._now_s
+        """The virtual time (s) the rig last gave; in the CAN notifier thread, while it
+        hands on a frame, the instant the bus stamped on that frame (its arrival)."""
+        stamp: float | None = getattr(self._frame, "stamp_s", None)
+        return self._now_s if stamp is None else stamp
+
+    def on_frame(self, stamp_s: float | None) -> None:
+        """Frames reach this process as the rig's hub puts them on the bus, each stamped
+        with that virtual instant (socketcand's frame time), while the controller may be
+        waiting at an earlier one: so their callbacks read the stamp, not the last
+        grant. A grant ends only once every frame sent before it has been handed on
+        (``expect_can``), so no later frame is ever seen early."""
+        self._frame.stamp_s = stamp_s
 
     def sleep_until(self, at_s: float, stop: threading.Event) -> bool:
         """Wait (``sock: null``) until the rig grants ``at_s``; False when ``stop`` was

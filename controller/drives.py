@@ -177,14 +177,30 @@ class _CountingBus(can.BusABC):
         self._bus.shutdown()
 
 
+class _FrameStamp(can.Listener):
+    """The notifier's first listener: tells the clock the bus's stamp of the frame that
+    the listeners after it handle (a served clock reads it, docs/virtual-time.md)."""
+
+    def __init__(self, clock: Clock) -> None:
+        self._clock = clock
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self._clock.on_frame(float(msg.timestamp))
+
+    def stop(self) -> None:
+        """Nothing to release."""
+
+
 class _TakenCounter(can.Listener):
     """The notifier's last listener: counts every frame all listeners have handled."""
 
-    def __init__(self, traffic: Traffic) -> None:
+    def __init__(self, traffic: Traffic, clock: Clock) -> None:
         self._traffic = traffic
+        self._clock = clock
 
     def on_message_received(self, msg: can.Message) -> None:
         del msg
+        self._clock.on_frame(None)
         self._traffic.note_can_taken()
 
     def stop(self) -> None:
@@ -443,7 +459,8 @@ class DriveBus:
         if network.bus is None or network.notifier is None:
             raise DriveError("CAN network not connected: nothing to count on")
         network.bus = _CountingBus(network.bus, traffic)
-        network.notifier.add_listener(_TakenCounter(traffic))
+        network.notifier.listeners.insert(0, _FrameStamp(self._clock))
+        network.notifier.add_listener(_TakenCounter(traffic, self._clock))
 
     def _heartbeat_callback(self, state: _DriveState) -> Callable[[int, bytearray, float], None]:
         def on_heartbeat(can_id: int, data: bytearray, timestamp: float) -> None:

@@ -260,7 +260,8 @@ class _Client:
         self.held: list[bytes] = []
         self.held_frames = 0
         self.joining = False
-        self.gated = False
+        self.watched = False  # counted for the time master (CanHub.gate)
+        self.gated = False  # and its frames held
         self.closed = False
         self.timed_out = False
         self.frames_received = 0
@@ -325,6 +326,7 @@ class CanHub:
         self._sequence = itertools.count()
         self._port = 0
         self._gate: Callable[[str], bool] | None = None
+        self._gate_holds = True
         self._known: dict[str, _Client] = {}  # every client ever connected (the ledger)
         self._wire_bitrate: int | None = None
         self._wire: collections.deque[CanFrame] = collections.deque()
@@ -371,18 +373,20 @@ class CanHub:
             raise CanHubError(f"bit rate must be > 0 bit/s, got {bitrate}")
         self._wire_bitrate = bitrate
 
-    def gate(self, predicate: Callable[[str], bool]) -> None:
-        """Hold the frames of every client that enters raw mode from now on and for which
-        ``predicate(name)`` is true, until :meth:`release_gated` (virtual time)."""
+    def gate(self, predicate: Callable[[str], bool], *, hold: bool = True) -> None:
+        """Watch every client that enters raw mode from now on and for which
+        ``predicate(name)`` is true: count what it is sent (:meth:`gated_frames_written`)
+        and with ``hold`` keep its frames until :meth:`release_gated` (virtual time)."""
         self._gate = predicate
+        self._gate_holds = hold
 
     def gated_frames_held(self) -> int:
         """Frames held for gated clients."""
         return sum(c.held_frames for c in self._clients.values() if c.gated and not c.joining)
 
     def gated_frames_written(self) -> int:
-        """Frames written so far to gated clients (those gone included)."""
-        return sum(c.frames_written for c in self._known.values() if c.gated)
+        """Frames written so far to watched clients (those gone included)."""
+        return sum(c.frames_written for c in self._known.values() if c.watched)
 
     def release_gated(self) -> None:
         """Write the frames held for gated clients."""
@@ -401,8 +405,8 @@ class CanHub:
         return client.frames_written if client is not None else 0
 
     def frames_received_from_gated(self) -> int:
-        """Frames read so far from gated clients (those gone included)."""
-        return sum(c.frames_received for c in self._known.values() if c.gated)
+        """Frames read so far from watched clients (those gone included)."""
+        return sum(c.frames_received for c in self._known.values() if c.watched)
 
     def add_tap(self, tap: FrameTap) -> None:
         """Call ``tap(frame)`` for every frame as it goes onto the bus."""
@@ -428,7 +432,7 @@ class CanHub:
         payload = f"< error {CAN_ERR_BUSOFF:08X} {now_s:.6f} >".encode("ascii")
         for client in self._clients.values():
             if client.phase is _Phase.RAW:
-                client.write(payload, frame=False)
+                client.write(payload)  # python-can hands it on as an error frame
         self._tap(error)
 
     async def close(self) -> None:
@@ -579,7 +583,8 @@ class CanHub:
                 client.writer.write(b"< ok >")
                 # a gated client's frames wait for the time master, who lets them go only
                 # once the client waits on its clock, its handshake long done
-                client.gated = self._gate is not None and self._gate(client.name)
+                client.watched = self._gate is not None and self._gate(client.name)
+                client.gated = client.watched and self._gate_holds
                 client.joining = not client.gated
                 asyncio.get_running_loop().call_later(self.config.join_settle_s, client.joined)
             elif verb == "echo" and not arguments:

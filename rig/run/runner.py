@@ -132,7 +132,8 @@ class _RunWires:
         self.drives = drives
         self.server = server
         self.internal = frozenset(hub.client_names)
-        hub.gate(lambda name: name not in self.internal)
+        # watched, not held: the controller stamps each frame with the instant on it
+        hub.gate(lambda name: name not in self.internal, hold=False)
 
     def in_flight(self, counts: PeerCounts | None) -> str | None:
         hub = self.hub

@@ -340,6 +340,9 @@ class LeapingClock:
     def wait_readable(self, sock: socket.socket, deadline_s: float, stop: threading.Event) -> bool:
         return self._wall.wait_readable(sock, deadline_s - self.offset_s, stop)
 
+    def on_frame(self, stamp_s: float | None) -> None:
+        del stamp_s  # stamps with its own time
+
 
 def can_config(channel: str, **over: object) -> CanConfig:
     return CanConfig.model_validate(

@@ -20,7 +20,7 @@ import sys
 import threading
 from types import FrameType
 
-from controller.clock import MonotonicClock
+from controller.clock import make_clock
 from controller.config import load_config
 from controller.drives import DriveBus
 from controller.errors import ControllerError
@@ -32,7 +32,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--config", required=True)
     args = parser.parse_args(argv)
     config = load_config(args.config)
-    clock = MonotonicClock()
+    clock = make_clock(config.clock)  # served in virtual time, like the real one's
     stop = threading.Event()
 
     def on_stop(signum: int, frame: FrameType | None) -> None:
@@ -40,7 +40,7 @@ def main(argv: list[str]) -> int:
         stop.set()
 
     signal.signal(signal.SIGTERM, on_stop)
-    gateway = GatewayClient(gateway=config.gateway, station=config.station)
+    gateway = GatewayClient(gateway=config.gateway, station=config.station, clock=clock)
     drives = DriveBus(config=config.can, singulation=config.singulation, clock=clock)
     drives.open()
     drives.start()
