@@ -230,36 +230,62 @@ class NeverReadableClock:
         return False
 
 
-def test_the_request_timeout_runs_on_the_clock(server: GatewayServer) -> None:
-    # Today's timeout, on the monotonic clock: a hung server
-    server.hang = True
-    wall = client_for(server, request_timeout_s=0.1)
-    try:
-        with pytest.raises(GatewayError) as on_wall:
-            wall.read_inputs(now_s=1.0)
-    finally:
-        wall.close()
-    server.hang = False
-    # The same request on a clock whose wait ends at the deadline: the server answers,
-    # but on this clock too late; a 5 s timeout costs no wall time (the wait is the clock's)
-    clock = NeverReadableClock()
+def silent_gateway(connections: int) -> tuple[socket.socket, threading.Thread, list[bytes]]:
+    """A listener that takes ``connections`` connections one after the other, reads
+    each until the client closes it and never answers; what each sent."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    received: list[bytes] = []
+
+    def serve() -> None:
+        for _ in range(connections):
+            conn, _ = listener.accept()
+            with conn:
+                data = b""
+                while chunk := conn.recv(256):
+                    data += chunk
+                received.append(data)
+
+    thread = threading.Thread(target=serve, name="silent-gateway")
+    thread.start()
+    return listener, thread, received
+
+
+def test_the_request_timeout_runs_on_the_clock() -> None:
+    listener, thread, received = silent_gateway(2)
     cfg = plant_config()
-    gw = GatewayConfig.model_validate(
-        {
-            **cfg.gateway.model_dump(),
-            "host": "127.0.0.1",
-            "port": server.port,
-            "request_timeout_s": 5.0,
-        }
-    )
-    client = GatewayClient(gateway=gw, station=cfg.station, clock=clock)
-    started = time.monotonic()
+
+    def gateway(timeout_s: float) -> GatewayConfig:
+        return GatewayConfig.model_validate(
+            {
+                **cfg.gateway.model_dump(),
+                "host": "127.0.0.1",
+                "port": listener.getsockname()[1],
+                "request_timeout_s": timeout_s,
+            }
+        )
+
     try:
-        with pytest.raises(GatewayError) as on_clock:
-            client.read_inputs(now_s=1.0)
+        # Today's timeout, on the monotonic clock
+        wall = GatewayClient(gateway=gateway(0.1), station=cfg.station, clock=MonotonicClock())
+        try:
+            with pytest.raises(GatewayError) as on_wall:
+                wall.read_inputs(now_s=1.0)
+        finally:
+            wall.close()
+        # The same request on a clock whose wait ends at the deadline: a 5 s timeout
+        # costs no wall time (the wait is the clock's)
+        clock = NeverReadableClock()
+        client = GatewayClient(gateway=gateway(5.0), station=cfg.station, clock=clock)
+        started = time.monotonic()
+        try:
+            with pytest.raises(GatewayError) as on_clock:
+                client.read_inputs(now_s=1.0)
+        finally:
+            client.close()
+        assert time.monotonic() - started < 2.0  # far below the 5 s timeout
     finally:
-        client.close()
-    assert time.monotonic() - started < 2.0  # far below the 5 s timeout
+        thread.join(5.0)
+        listener.close()
     assert str(on_clock.value) == str(on_wall.value)  # the same "no answer" error
     assert "No response received" in str(on_clock.value)
     assert not client.connected
@@ -268,4 +294,5 @@ def test_the_request_timeout_runs_on_the_clock(server: GatewayServer) -> None:
     assert deadline_s == 105.0
     # FC 3 request of 10 registers: MBAP header (transaction id 2, protocol id 2,
     # length 2, unit id 1) + PDU (function 1, address 2, count 2) = 12 bytes; nothing read
+    assert [len(data) for data in received] == [12, 12]
     assert clock.traffic.counts()["tcp"] == {key: {"sent": 12, "read": 0}}

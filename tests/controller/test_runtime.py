@@ -229,6 +229,9 @@ def test_closed_loop_trigger_between_polls(make_rig: Callable[..., Rig]) -> None
         assert wait_for(lambda: len(drum.set_points) >= 1)
         sent = [e for e in rig.events() if e["event"] == "trigger_sent"]
         assert len(sent) == 1
+        # a trigger due at once is sent before its poll's events are written (runtime
+        # poll: early trigger first): its trigger_planned may follow a moment later
+        assert wait_for(lambda: rig.has_event("trigger_planned"))
         planned = [e for e in rig.events() if e["event"] == "trigger_planned"]
         # planned between polls (the fire instant is not a poll instant)
         assert planned[0]["fire_at_s"] > planned[0]["at_s"]
