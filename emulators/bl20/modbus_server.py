@@ -471,10 +471,9 @@ class Bl20FramingSeam(ModbusProtocol):
         """A socket was accepted: admit it or refuse it (reset) at once."""
         peer = self.transport.get_extra_info("peername")
         self.client = f"{peer[0]}:{peer[1]}" if peer else "?"
-        # keyed by the client's address: a later connection from the same port goes on
-        # counting (as the client's own counts do) and is open again
-        self.traffic = self.owner.traffic.setdefault(self.client, ConnectionTraffic())
-        self.traffic.closed = False
+        # keyed by the client's address: a later connection from the same port counts
+        # from zero again, as the client's own counts do (docs/virtual-time.md)
+        self.traffic = self.owner.traffic[self.client] = ConnectionTraffic()
         now_s = self.owner.clock.now_s()
         if not self.owner._admit(self):
             self.owner.record(

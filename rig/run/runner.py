@@ -424,6 +424,8 @@ class _Run:
             await self._hold(show, "settling")
 
     def _controller_up(self) -> bool:
+        if self.master is not None and self.master.hang is not None:
+            raise RunError(self.master.hang)
         if self.proc.returncode is not None:
             raise RunError(
                 f"the controller exited with code {self.proc.returncode} before it "

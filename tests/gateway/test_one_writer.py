@@ -9,6 +9,7 @@ import socket
 import struct
 import time
 
+from controller.clock import MonotonicClock
 from controller.config import GatewayConfig
 from controller.modbus_io import GatewayClient
 from tests.conformance.mbap import adu
@@ -73,7 +74,7 @@ def test_eight_idle_sockets_do_not_lock_the_controller_out() -> None:
                     "request_timeout_s": 0.5,
                 }
             )
-            client = GatewayClient(gateway=gateway, station=cfg.station)
+            client = GatewayClient(gateway=gateway, station=cfg.station, clock=MonotonicClock())
             try:
                 # a ninth connection is reset at once
                 ninth = socket.create_connection(("127.0.0.1", srv.port), timeout=2.0)

@@ -64,6 +64,7 @@ def main(argv: list[str]) -> int:
         gateway.write_outputs(now_s=clock.now_s(), word=0)
     drives.close()
     gateway.close()
+    clock.close()
     return 0
 
 

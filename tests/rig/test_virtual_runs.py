@@ -1,0 +1,110 @@
+"""Closed-loop runs in virtual time (docs/virtual-time.md): the same plan twice gives the
+same measurements and the same recorded truth, also with busy processes beside it; a
+controller that stops asking for time ends the run within seconds, with a message that
+names it and nothing left behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from rig.cli.execute import execute
+from rig.plan.plan import load_plan
+from rig.plan.scenario import TimeMode
+from rig.run.runner import RunError, run_plan_blocking
+
+REPO = Path(__file__).resolve().parents[2]
+EXAMPLE3 = REPO / "scenarios" / "paper" / "example3_singulation.yaml"
+SPIN = "import time\nt = time.monotonic() + 120\nwhile time.monotonic() < t: pass"
+HANG_BOUND_WALL_S = 10.0  # issue 10: a hung controller ends the run within 10 s
+
+
+@pytest.fixture
+def busy_loops() -> Iterator[list[int]]:
+    """Two processes that spin for at most 120 s, ended by their PIDs."""
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                "import time\nt=time.monotonic()+120\nwhile time.monotonic()<t: pass",
+            ]
+        )
+        for _ in range(2)
+    ]
+    try:
+        yield [p.pid for p in procs]
+    finally:
+        for proc in procs:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def _measurements(out: Path) -> dict[str, object]:
+    metrics = json.loads((out / "metrics.json").read_text())
+    return {
+        f"{e['kind']}/{m['name']}": (m["value"], m.get("values"))
+        for e in metrics["expectations"]
+        for m in e["measurements"]
+    }
+
+
+def test_the_same_plan_twice_gives_the_same_figures_and_truth(
+    tmp_path: Path, busy_loops: list[int]
+) -> None:
+    plan = load_plan(EXAMPLE3).with_time(TimeMode.VIRTUAL)
+    first = execute(plan, out=tmp_path / "quiet", progress=False)
+    assert first.evaluation is not None, first.error
+    # the second run with two busy loops beside it on this 2-core machine
+    del busy_loops
+    second = execute(plan, out=tmp_path / "busy", progress=False)
+    assert second.evaluation is not None, second.error
+    a, b = _measurements(first.out), _measurements(second.out)
+    assert a == b
+    assert len(a) >= 5  # trigger errors, cycle times, ... not an empty comparison
+    truth_a = pq.read_table(first.out / "trace.parquet")
+    truth_b = pq.read_table(second.out / "trace.parquet")
+    assert truth_a.num_rows > 1000
+    assert truth_a.equals(truth_b)
+    for out in (first.out, second.out):
+        info = json.loads((out / "run.json").read_text())
+        assert info["time"] == "virtual"
+        assert info["real_time_factor"] > 0.0  # how fast: bench/virtual.py
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as sock:
+        return sock.connect_ex(("127.0.0.1", port)) == 0
+
+
+def hung(config_path: Path) -> list[str]:
+    return [sys.executable, "-m", "tests.rig.hung_controller", "--config", str(config_path)]
+
+
+def test_a_controller_that_stops_asking_for_time_ends_the_run(tmp_path: Path) -> None:
+    plan = load_plan(EXAMPLE3).with_time(TimeMode.VIRTUAL)
+    out = tmp_path / "hung"
+    started = time.monotonic()
+    with pytest.raises(RunError, match="did not ask for time") as caught:
+        run_plan_blocking(plan, out=out, progress=False, command=hung)
+    took_s = time.monotonic() - started
+    assert took_s < HANG_BOUND_WALL_S, f"the run took {took_s:.1f} s to end"
+    assert "the controller (pid" in str(caught.value)
+    info = json.loads((out / "run.json").read_text())
+    assert info["state"] == "cut_short"
+    pid = info["controller_pid"]
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)  # no orphan: the controller's process is gone
+    port = yaml.safe_load((out / "controller.yaml").read_text())["clock"]["port"]
+    assert not _listening(port)  # the time service's port is closed
