@@ -8,7 +8,6 @@ validates it with errors that name the file, the line and the field.
 from __future__ import annotations
 
 import enum
-
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path

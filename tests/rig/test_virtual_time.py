@@ -140,13 +140,15 @@ def test_a_sleeping_controller_is_granted_at_its_instant_and_time_waits_for_it()
     def script(clock: ScriptedClock) -> list[float]:
         clock.send(op="hello", pid=1)
         first = clock.receive()
-        assert first["op"] == "time" and first["t"] == 0.0
+        assert first["op"] == "time"
+        assert first["t"] == 0.0
         clock.send(op="ack", counts={})
         granted = []
         for seq, until in enumerate((0.04, 0.08, 0.12), start=1):
             clock.send(op="wait", seq=seq, until=until, sock=None, counts={})
             grant = clock.receive()
-            assert grant["op"] == "grant" and grant["seq"] == seq
+            assert grant["op"] == "grant"
+            assert grant["seq"] == seq
             granted.append(grant["t"])
             time.sleep(0.05)  # the controller computes: time must not move meanwhile
         clock.send(op="bye")
@@ -183,7 +185,8 @@ def test_frames_held_for_a_waiting_controller_go_after_its_ack() -> None:
     sync, grant = _serve_one(master, script)
     assert sync == {"op": "time", "t": pytest.approx(0.010), "expect_can": 0}
     assert wires.released == pytest.approx([0.010])
-    assert grant["op"] == "grant" and grant["t"] == pytest.approx(0.04)
+    assert grant["op"] == "grant"
+    assert grant["t"] == pytest.approx(0.04)
     assert grant["expect_can"] == 2  # the controller must have taken both in first
 
 
@@ -249,7 +252,9 @@ def test_a_controller_that_stops_asking_for_time_is_named_by_the_watchdog(
         return master.hang
 
     hang = _serve_one(master, script)
-    assert hang is not None and "pid 4242" in hang and "did not ask for time" in hang
+    assert hang is not None
+    assert "pid 4242" in hang
+    assert "did not ask for time" in hang
 
 
 def test_wall_timeout_runs_on_the_wall_clock() -> None:
