@@ -453,7 +453,7 @@ class Bl20FramingSeam(ModbusProtocol):
         self._buffer = bytearray()
         self._admitted = False
         self._dropped = False
-        self._queue: collections.deque[tuple[float, bytes]] = collections.deque()
+        self._queue: collections.deque[tuple[float, bytes, ModbusEvent]] = collections.deque()
         self._drain_task: asyncio.Task[None] | None = None
         self._idle_timer: asyncio.TimerHandle | None = None
         self._framer = FramerSocket(DecodePDU(True))
@@ -569,37 +569,37 @@ class Bl20FramingSeam(ModbusProtocol):
         frame = self._framer.buildFrame(response)
         self._arm_idle_timer()  # after the request: it may have written 0x1131
         dropped = owner.faults.should_drop()
-        owner.record(
-            ModbusEvent(
-                at_s=now_s,
-                kind="request",
-                client=self.client,
-                transaction_id=transaction_id,
-                unit_id=unit_id,
-                function_code=fc,
-                address=None
-                if request is None
-                else (request.read_address if fc == 23 else request.address),
-                count=None
-                if request is None
-                else (request.read_count if fc == 23 else request.count),
-                values=values,
-                response="dropped" if dropped else ("exception" if exception_code else "ok"),
-                exception_code=exception_code,
-                write_address=request.address if request is not None and fc == 23 else None,
-                written=request.values if request is not None and fc == 23 else None,
-            )
+        event = ModbusEvent(
+            at_s=now_s,
+            kind="request",
+            client=self.client,
+            transaction_id=transaction_id,
+            unit_id=unit_id,
+            function_code=fc,
+            address=None
+            if request is None
+            else (request.read_address if fc == 23 else request.address),
+            count=None if request is None else (request.read_count if fc == 23 else request.count),
+            values=values,
+            response="dropped" if dropped else ("exception" if exception_code else "ok"),
+            exception_code=exception_code,
+            write_address=request.address if request is not None and fc == 23 else None,
+            written=request.values if request is not None and fc == 23 else None,
         )
         if dropped:
+            owner.record(event)
             return
+        # recorded when the answer goes out: its record's answer instant is then true,
+        # under a delay fault or a modelled response time too
         delay_s = state.delay_s + owner.response_time_s
         if delay_s > 0.0 or self._queue:
             loop = asyncio.get_running_loop()
-            self._queue.append((loop.time() + delay_s, frame))
+            self._queue.append((loop.time() + delay_s, frame, event))
             if self._drain_task is None:
                 self._drain_task = loop.create_task(self._drain())
         else:
             self._write(frame)
+            owner.record(event)
 
     def _execute(self, request: _Request) -> tuple[ModbusPDU, tuple[int, ...]]:
         gateway = self.owner.gateway
@@ -652,14 +652,16 @@ class Bl20FramingSeam(ModbusProtocol):
         loop = asyncio.get_running_loop()
         try:
             while self._queue:
-                send_at, frame = self._queue[0]
+                send_at, frame, event = self._queue[0]
                 wait_s = send_at - loop.time()
                 if wait_s > 0.0:
                     await asyncio.sleep(wait_s)
                 self._queue.popleft()
                 if self._dropped or self.transport is None:
+                    self.owner.record(dataclasses.replace(event, response="dropped"))
                     return
                 self._write(frame)
+                self.owner.record(event)
         finally:
             self._drain_task = None
 
@@ -704,6 +706,8 @@ class Bl20FramingSeam(ModbusProtocol):
         if self._drain_task is not None:
             self._drain_task.cancel()
             self._drain_task = None
+        for _, _, event in self._queue:  # asked, never answered: recorded as such
+            self.owner.record(dataclasses.replace(event, response="dropped"))
         self._queue.clear()
         if self._admitted:
             self._admitted = False
