@@ -347,6 +347,18 @@ class ClockConfig(_Frozen):
         return self
 
 
+class SensorChecksConfig(_Frozen):
+    """Checks of the readings against each other and against the belt
+    (controller/plausibility.py; docs/controller.md, "Sensor checks")."""
+
+    stale_after_s: PositiveS = 0.2
+    stale_min_speed_m_s: PositiveS = 0.1
+    edge_band_m: float = Field(default=0.010, ge=0.0)
+    implausible_polls: int = Field(default=3, ge=1)
+    fault_recurrences: int = Field(default=3, ge=1)
+    fault_window_s: PositiveS = 2.0
+
+
 class LogConfig(_Frozen):
     """The JSON lines event log (``path`` null: standard error)."""
 
@@ -364,6 +376,7 @@ class ControllerConfig(_Frozen):
     can: CanConfig
     drives: DrivesConfig = DrivesConfig()
     safety: SafetyConfig = SafetyConfig()
+    sensor_checks: SensorChecksConfig = SensorChecksConfig()
     log: LogConfig = LogConfig()
     clock: ClockConfig = ClockConfig()
 

@@ -39,8 +39,18 @@ from controller.config import (
 from controller.drive_health import DataAgeJudge, DataAgeReading, TrackingJudge, echo_wanted
 from controller.edges import EdgePair, StuckBeamFilter
 from controller.errors import ScalingError
+from controller.plausibility import (
+    EdgeMonitor,
+    LavPass,
+    LavSample,
+    RecurrenceCounter,
+    StaleImageMonitor,
+    lah_offset_interval,
+    lav_pass_at_height,
+)
 from controller.profile import LavColumn, lav_column, object_length_m, reconstruct_profile
 from controller.safety import Mode, SafeCause, SafetySupervisor
+from controller.scaling import ChannelStatus
 from controller.singulation import (
     TriggerPlan,
     baseline_trigger_due,
@@ -157,6 +167,11 @@ def _make_detector(
     )
 
 
+def _beam_m(beam: int | None, array: LineArrayConfig) -> float | None:
+    """Position of a decoded beam on its array's axis (m), None for nothing blocked."""
+    return None if beam is None else array.first_beam_m + (beam - 1) * array.pitch_m
+
+
 @dataclass(kw_only=True)
 class _SlipChannel:
     name: str
@@ -221,6 +236,16 @@ class ControllerCore:
     _tracking: dict[str, TrackingJudge] = field(init=False, repr=False)
     _commanded: dict[str, float] = field(default_factory=dict, repr=False)
     _zero_since_s: float | None = field(default=None, repr=False)
+    _stale: StaleImageMonitor = field(init=False, repr=False)
+    _edges: dict[str, EdgeMonitor] = field(init=False, repr=False)
+    _recurring: RecurrenceCounter = field(init=False, repr=False)
+    _lah2_seen_since_s: float | None = field(default=None, repr=False)
+    _lav_pass: list[LavSample] = field(default_factory=list, repr=False)
+    _lav_last_empty: LavSample | None = field(default=None, repr=False)
+    _lav_ref: tuple[int, LavPass] | None = field(default=None, repr=False)
+    _lav_pass_spoilt: bool = field(default=False, repr=False)
+    _lav_at_s: float | None = field(default=None, repr=False)
+    _now_s: float = field(default=0.0, repr=False)
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -262,6 +287,15 @@ class ControllerCore:
             )
             for name in ("c1", "c2")
         }
+        checks = cfg.sensor_checks
+        self._stale = StaleImageMonitor(stale_after_s=checks.stale_after_s)
+        self._edges = {
+            name: EdgeMonitor(band_m=checks.edge_band_m, polls=checks.implausible_polls)
+            for name in ("lah1", "lah2")
+        }
+        self._recurring = RecurrenceCounter(
+            count=checks.fault_recurrences, window_s=checks.fault_window_s
+        )
         self._queue = ObjectQueue(
             pitch_m=cfg.sensors.lah1.pitch_m,
             window=cfg.singulation.front_window,
@@ -311,6 +345,222 @@ class ControllerCore:
             pairs[name] = filtered
         return replace(reading, lah1=pairs["lah1"], lah2=pairs["lah2"])
 
+    # -- sensor checks (controller/plausibility.py) ----------------------------------
+
+    def _sensor_checks(
+        self,
+        *,
+        now: float,
+        inputs: PollInputs,
+        reading: StationReading | None,
+        sensor_faults: Sequence[str],
+    ) -> tuple[dict[SafeCause, list[str]], bool]:
+        """The checks beyond the electrical diagnostics: faults recurring in a window,
+        an input image that stops changing, implausible edges.  Returns the causes
+        present (for the supervisor) and whether this poll's edges must be held back
+        (the image repeats while motion is expected)."""
+        checks = self.config.sensor_checks
+        causes: dict[SafeCause, list[str]] = {}
+        self._now_s = now
+        if reading is None:
+            return causes, False
+        recurring = self._recurring.update(now_s=now, faulty=bool(sensor_faults))
+        if recurring is not None:
+            causes[SafeCause.SENSOR_FAULT] = [
+                f"{recurring} sensor fault episodes within {checks.fault_window_s:g} s"
+            ]
+        assert inputs.image is not None
+        expected = self._motion_expected(now=now, inputs=inputs, reading=reading)
+        verdict = self._stale.update(now_s=now, image=inputs.image, motion_expected=expected)
+        if verdict.stale:
+            causes[SafeCause.STALE_INPUTS] = [
+                f"input image unchanged for {verdict.unchanged_s:.2f} s while the belt moves"
+            ]
+        hold = verdict.repeated and expected and not verdict.stale
+        implausible = [
+            f"{name}: {monitor.detail}"
+            for name, monitor in self._edge_step(
+                inputs=inputs, reading=reading, hold=hold, repeated=verdict.repeated
+            ).items()
+            if monitor.implausible
+        ]
+        if implausible:
+            causes[SafeCause.SENSOR_IMPLAUSIBLE] = implausible
+        return causes, hold
+
+    def _motion_expected(self, *, now: float, inputs: PollInputs, reading: StationReading) -> bool:
+        """Something in view rides a running belt, so the image must change: an edge of an
+        untriggered object on LAH1 over C1, or an edge on LAH2 over C2 that has been in
+        view for ``slip.lah2_settle_s``.  Not judged on a surface LAH2 measures."""
+        cfg = self.config
+        if cfg.slip.surface_reference is not SurfaceReference.DRIVE:
+            return False
+        floor = cfg.sensor_checks.stale_min_speed_m_s
+        lah2 = reading.lah2
+        if lah2 is None or not lah2.occupied:
+            self._lah2_seen_since_s = None
+        elif self._lah2_seen_since_s is None:
+            self._lah2_seen_since_s = now
+        lah1 = reading.lah1
+        c1 = inputs.c1
+        if lah1 is not None and c1 is not None and abs(c1.velocity_m_s) >= floor:
+            if lah1.leading_m is not None and self._lbb_riding(lah1.leading_m):
+                return True
+            if lah1.trailing_m is not None and self._last_riding(c1):
+                return True
+        return (
+            lah2 is not None
+            and (lah2.leading_m is not None or lah2.trailing_m is not None)
+            and self._lah2_seen_since_s is not None
+            and now - self._lah2_seen_since_s >= cfg.slip.lah2_settle_s
+            and inputs.c2 is not None
+            and abs(inputs.c2.velocity_m_s) >= floor
+        )
+
+    def _edge_step(
+        self, *, inputs: PollInputs, reading: StationReading, hold: bool, repeated: bool
+    ) -> dict[str, EdgeMonitor]:
+        """The edges of each LAH: their order; on LAH1 each edge of an object riding C1
+        against where the LAV put it.  ``hold``: the image says nothing new (not judged);
+        ``repeated``: it is the previous poll's (a LAV pass across it is not used)."""
+        sensors = self.config.sensors
+        c1 = inputs.c1
+        front = rear = None
+        if c1 is not None and self.config.slip.surface_reference is SurfaceReference.DRIVE:
+            self._lav_track(reading=reading, c1=c1, live=not repeated)
+            if self._slip["lah1"].alarm_until_s is not None:
+                self._lav_ref = None  # a slip moved the object on the belt
+            lah1 = reading.lah1
+            if self._lav_ref is not None and lah1 is not None and not hold:
+                ident, seen = self._lav_ref
+                speed = abs(c1.velocity_m_s)
+                belt = self._belt_at_measurement_m(c1, sensors.lah1.latency_s)
+                # Half the spread of a reading's age each side (as the slip detector's
+                # quantization), and the belt's travel in the read's uncertainty.
+                spread = speed * (0.5 * sensors.lah1.latency_spread_s + inputs.image_uncertainty_s)
+                lav_spread = speed * 0.5 * sensors.lav.latency_spread_s
+                lbb = self._queue.lbb_object
+                if (
+                    lah1.leading_m is not None
+                    and lbb is not None
+                    and lbb.ident == ident
+                    and self._lbb_riding(lah1.leading_m)
+                ):
+                    front = (
+                        lah_offset_interval(
+                            edge_m=lah1.leading_m,
+                            belt_m=belt,
+                            pitch_m=sensors.lah1.pitch_m,
+                            leading=True,
+                            spread_m=spread,
+                        ),
+                        seen.front.widened(lav_spread),
+                    )
+                objects = self._queue.objects
+                if (
+                    lah1.trailing_m is not None
+                    and objects
+                    and objects[-1].ident == ident
+                    and self._last_riding(c1)
+                    and lah1.trailing_m > sensors.lav.x_m + sensors.lah1.pitch_m
+                ):
+                    rear = (
+                        lah_offset_interval(
+                            edge_m=lah1.trailing_m,
+                            belt_m=belt,
+                            pitch_m=sensors.lah1.pitch_m,
+                            leading=False,
+                            spread_m=spread,
+                        ),
+                        seen.rear.widened(lav_spread),
+                    )
+        if not hold:
+            for name, array, pair_front, pair_rear in (
+                ("lah1", sensors.lah1, front, rear),
+                ("lah2", sensors.lah2, None, None),
+            ):
+                # The order is judged on the beams as decoded, before the run-length
+                # filter beta, which reads an inverted pair as nothing blocked.
+                lead, trail = (reading.channels[f"{name}_{end}"] for end in ("leading", "trailing"))
+                ok = lead.status is ChannelStatus.OK and trail.status is ChannelStatus.OK
+                self._edges[name].update(
+                    leading_m=_beam_m(lead.beam, array) if ok else None,
+                    trailing_m=_beam_m(trail.beam, array) if ok else None,
+                    empty=ok and lead.beam is None and trail.beam is None,
+                    front=pair_front,
+                    rear=pair_rear,
+                )
+        return self._edges
+
+    def _lav_track(self, *, reading: StationReading, c1: DriveActuals, live: bool) -> None:
+        """Collect one LAV pass (bounded by empty polls) and, at its end, where it put
+        the front and rear at LAH1's height of the object it measured (the upstream-most
+        one known).  A pass with a repeated image (``live`` false) or a poll without one
+        in it is not used: its columns may not be the belt's positions."""
+        lav = self.config.sensors.lav
+        now, period = self._now_s, self.config.gateway.poll_period_s
+        column = lav_column(
+            first_beam=reading.lav_first_beam,
+            last_beam=reading.lav_last_beam,
+            first_beam_m=lav.first_beam_m,
+            pitch_m=lav.pitch_m,
+        )
+        sample = LavSample(
+            belt_m=self._belt_at_measurement_m(c1, lav.latency_s),
+            bottom_m=None if column is None else column.bottom_m,
+            top_m=None if column is None else column.top_m,
+        )
+        gap = self._lav_at_s is not None and now - self._lav_at_s > 1.5 * period
+        self._lav_at_s = now
+        if not live or gap:
+            self._lav_pass_spoilt = bool(self._lav_pass) or column is not None
+        if column is not None:
+            if not self._lav_pass and self._lav_last_empty is not None:
+                self._lav_pass.append(self._lav_last_empty)
+            self._lav_pass.append(sample)
+            return
+        self._lav_last_empty = sample
+        if not self._lav_pass:
+            self._lav_pass_spoilt = False
+            return
+        self._lav_pass.append(sample)
+        if self._lav_pass_spoilt:
+            self._lav_pass.clear()
+            self._lav_pass_spoilt = False
+            self._lav_ref = None
+            return
+        seen = lav_pass_at_height(
+            samples=self._lav_pass,
+            height_m=self.config.sensors.lah1.height_m,
+            pitch_m=lav.pitch_m,
+            lav_x_m=lav.x_m,
+        )
+        objects = self._queue.objects
+        self._lav_ref = None if seen is None or not objects else (objects[-1].ident, seen)
+        self._lav_pass.clear()
+
+    def _lbb_riding(self, leading_m: float) -> bool:
+        """The object LAH1's leading edge shows rides C1: untriggered and upstream of
+        E_D (beyond it, it may be held at the drum while the belt slides under it)."""
+        obj = self._queue.lbb_object
+        return obj is not None and not obj.triggered and leading_m < self.config.singulation.e_d_m
+
+    def _last_riding(self, c1: DriveActuals) -> bool:
+        """The upstream-most known object (its rear on LAH1's trailing edge) rides C1."""
+        objects = self._queue.objects
+        return (
+            bool(objects)
+            and not objects[-1].triggered
+            and c1.position_m + objects[-1].offset_m < self.config.singulation.e_d_m
+        )
+
+    def _slip_alarm_held(self, now: float) -> bool:
+        """The slip alarm as held from earlier polls (no new sample this poll)."""
+        return any(
+            channel.alarm_until_s is not None and now < channel.alarm_until_s
+            for channel in self._slip.values()
+        )
+
     def _lbb_rides_c1(self) -> bool:
         """The object LAH1's leading edge shows is untriggered (it rides C1, unpushed)."""
         obj = self._queue.lbb_object
@@ -335,6 +585,9 @@ class ControllerCore:
                 events.append({"event": "bad_image", "at_s": now, "error": str(exc)})
         if reading is not None:
             reading = self._hide_stuck_beams(now=now, reading=reading, events=events)
+        sensor_causes, hold_edges = self._sensor_checks(
+            now=now, inputs=inputs, reading=reading, sensor_faults=sensor_faults
+        )
         drive_faults, heartbeat_losses = self._drive_health(inputs)
         status = self.safety.update(
             now_s=now,
@@ -345,6 +598,7 @@ class ControllerCore:
             consecutive_overruns=inputs.consecutive_overruns,
             other_causes={
                 **self._drive_checks(inputs),
+                **sensor_causes,
                 SafeCause.OUTPUTS_REFUSED: inputs.outputs_refused,
             },
         )
@@ -367,7 +621,13 @@ class ControllerCore:
         c1_speed = 0.0
         c2_speed = 0.0
         if status.mode is Mode.RUNNING and reading is not None and inputs.c1 is not None:
-            slip_alarm = self._slip_step(now=now, reading=reading, inputs=inputs, events=events)
+            if hold_edges:
+                # The image repeats word for word while its edges should move: it says
+                # nothing new.  The slip alarm holds, the objects go on with the belt.
+                slip_alarm = self._slip_alarm_held(now)
+                reading = replace(reading, lah1=None, lah2=None)
+            else:
+                slip_alarm = self._slip_step(now=now, reading=reading, inputs=inputs, events=events)
             c1_speed, trigger = self._singulation_step(
                 now=now,
                 reading=reading,
@@ -388,7 +648,9 @@ class ControllerCore:
         word = output_word(
             station=cfg.station,
             slip_alarm=slip_alarm,
-            sensor_fault=status.sensor_fault,
+            sensor_fault=status.sensor_fault
+            or bool(sensor_causes.get(SafeCause.SENSOR_FAULT))
+            or bool(sensor_causes.get(SafeCause.SENSOR_IMPLAUSIBLE)),
             running=running_lamp,
             safe_state=status.mode is Mode.SAFE,
         )

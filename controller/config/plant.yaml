@@ -52,7 +52,7 @@ sensors:
   # about a tenth: 5 ms in all.
   lah1: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.05, latency_s: 0.013, latency_spread_s: 0.005}
   lah2: {beams: 120, pitch_m: 0.005, first_beam_m: 0.0, signal_lo: 4.0, signal_hi: 20.0, height_m: 0.01, latency_s: 0.013, latency_spread_s: 0.005}
-  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1, latency_s: 0.014}
+  lav:  {beams: 128, pitch_m: 0.0025, first_beam_m: 0.0025, signal_lo: 0.0, signal_hi: 10.0, x_m: 0.1, latency_s: 0.014, latency_spread_s: 0.012}
   beta: 2                        # a one-beam extent is noise (a feather, dust, a stuck beam)
   stuck_beam_s: 0.3              # a motionless one-beam reading this long: the beam is stuck
 
@@ -120,6 +120,14 @@ safety:
   recovery_healthy_polls: 25
   auto_recover: true
   max_consecutive_overruns: 10
+
+sensor_checks:                   # docs/controller.md, "Sensor checks"
+  stale_after_s: 0.2             # image unchanged this long while an edge must move: stale inputs
+  stale_min_speed_m_s: 0.1       # from this belt speed a riding edge changes the image every poll
+  edge_band_m: 0.010             # LAH1 edge against where the LAV put the object, beyond quantization
+  implausible_polls: 3
+  fault_recurrences: 3           # an intermittent contact: 3 fault episodes ...
+  fault_window_s: 2.0            # ... within 2 s
 
 log:
   path: null
