@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import os
 import shutil
 import signal
@@ -374,9 +375,34 @@ class _Run:
     # ---- the interfaces' hooks
 
     def _gateway_connected(self, client: str) -> None:
+        """Find out off the loop whether a new gateway connection is the controller's:
+        the kernel's tables tell (/proc, several ms on a busy machine: on the loop it
+        delayed the connection's first answer past an 8 ms request timeout, and every
+        reconnect again). In virtual time, time stands still until it is known."""
+        loop = asyncio.get_running_loop()
+        hold = (
+            self.master.hold(f"looking up the owner of {client}")
+            if self.master is not None
+            else contextlib.nullcontext()
+        )
+        hold.__enter__()
+        lookup = loop.run_in_executor(
+            None,
+            functools.partial(
+                peer_belongs_to, self.proc.pid, peer=client, server_port=self.server.port
+            ),
+        )
+
+        def known(done: asyncio.Future[bool | None]) -> None:
+            hold.__exit__(None, None, None)
+            owner = None if done.cancelled() or done.exception() else done.result()
+            self._owner_known(client, owner)
+
+        lookup.add_done_callback(known)
+
+    def _owner_known(self, client: str, owner: bool | None) -> None:
         """Record a gateway connection the controller holds (the kernel tells whose it
         is); where it cannot tell, the first connection after the controller started."""
-        owner = peer_belongs_to(self.proc.pid, peer=client, server_port=self.server.port)
         if owner is None and not self.controller_clients:
             self.controller_clients.add(client)
             self.taps.event(CONTROLLER_CONNECTION, client=client, by="first connection")
