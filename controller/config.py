@@ -347,6 +347,17 @@ class ClockConfig(_Frozen):
         return self
 
 
+class ProcessConfig(_Frozen):
+    """How the controller's process asks the OS to run it.
+
+    ``realtime_priority``: the poll loop's thread under SCHED_FIFO at this priority
+    (1..99), as a controller on a PREEMPT_RT IPC runs; None: the normal scheduler. The
+    OS must allow it (root or CAP_SYS_NICE); refused, the controller logs it and runs on.
+    python-can's reader thread keeps the normal scheduler."""
+
+    realtime_priority: int | None = Field(default=None, ge=1, le=99)
+
+
 class LogConfig(_Frozen):
     """The JSON lines event log (``path`` null: standard error)."""
 
@@ -364,6 +375,7 @@ class ControllerConfig(_Frozen):
     can: CanConfig
     drives: DrivesConfig = DrivesConfig()
     safety: SafetyConfig = SafetyConfig()
+    process: ProcessConfig = ProcessConfig()
     log: LogConfig = LogConfig()
     clock: ClockConfig = ClockConfig()
 

@@ -14,6 +14,7 @@ gets the same one, and it is closed last (a served clock says ``bye``).
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -58,8 +59,16 @@ def _summary(config: ControllerConfig) -> str:
     )
 
 
+GIL_SWITCH_INTERVAL_S = 0.0005
+"""How long a thread may hold the interpreter lock while another waits for it (Python's
+default is 5 ms). python-can's notifier thread decodes every CAN frame (over 1,500 a
+second from three drives): with the default, the poll loop woken for a trigger instant
+waited up to 5 ms for the lock: a trigger sent that late is off by 5 mm at 1 m/s."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script."""
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     args = build_parser().parse_args(argv)
     try:
         config = load_config(args.config)
@@ -80,6 +89,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         clock.close()
 
 
+def _ask_for_realtime(priority: int | None, *, log: EventLog, clock: Clock) -> None:
+    """Put this (the poll loop's) thread under SCHED_FIFO at ``priority``, after the CAN
+    reader thread exists (threads inherit their creator's policy). Measured on a 2-core
+    machine beside the rig, Example 3 in real time: with it, triggers went out at most
+    2.3 ms late over seven runs; without it (the switch interval alone), up to 5.1 ms
+    late over four. The trigger error moves with more than that (the instants of the
+    polls and of the drives' data): its p95 was 1.8 to 5.4 mm over those seven runs."""
+    if priority is None:
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:  # AttributeError: not Linux
+        log.write({"event": "realtime_refused", "at_s": clock.now_s(), "error": str(exc)})
+        return
+    log.write(
+        {"event": "realtime", "at_s": clock.now_s(), "policy": "SCHED_FIFO", "priority": priority}
+    )
+
+
 def _run(config: ControllerConfig, *, clock: Clock, max_cycles: int | None) -> int:
     """Open the adapters on ``clock`` and run until stopped; the exit code."""
     try:
@@ -98,6 +126,7 @@ def _run(config: ControllerConfig, *, clock: Clock, max_cycles: int | None) -> i
         print(f"singulator-controller: {exc}", file=sys.stderr)
         return 3
     runtime = ControllerRuntime(config=config, clock=clock, gateway=gateway, drives=drives, log=log)
+    _ask_for_realtime(config.process.realtime_priority, log=log, clock=clock)
 
     def on_stop(signum: int, frame: FrameType | None) -> None:
         del frame

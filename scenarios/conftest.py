@@ -5,9 +5,11 @@ each go to out/scenarios/<time>/<name> (``--scenario-out`` to change).
 ``--scenario-time`` picks who keeps time (docs/virtual-time.md):
 
 - ``ci`` (the default): every scenario in virtual time (deterministic verdicts, no
-  margins for a loaded machine), plus :data:`REAL_TIME_SUBSET` in real time, which
-  guards the real-time path; real-time runs need a core each for the rig and the
-  controller, so run them one at a time (``-p no:xdist``, as ci/check does);
+  margins for a loaded machine), except those whose file says ``time: real``
+  (``real_time/``: Example 3 with the margins of real time on this kind of host), which
+  run in real time only; and :data:`REAL_TIME_SUBSET` in real time as well. They guard
+  the real-time path; real-time runs need a core each for the rig and the controller,
+  so run them one at a time (``-p no:xdist``, as ci/check does);
 - ``virtual`` or ``real``: every scenario in that mode.
 
 The test ids carry the mode: ``example3_singulation[virtual]``."""
@@ -24,10 +26,9 @@ from rig.cli.execute import Outcome, execute, format_table
 from rig.plan.plan import RunPlan, load_plans
 from rig.plan.scenario import TimeMode
 
-REAL_TIME_SUBSET = frozenset({"example3_singulation", "can_silence", "modbus_delay"})
-"""Run in real time too by default: the paper's singulation run (the real-time factor and
-the controller's own timing), a CAN fault and a Modbus fault (their timeouts on the wall
-clock)."""
+REAL_TIME_SUBSET = frozenset({"can_silence", "modbus_delay"})
+"""Run in real time too by default: a CAN fault and a Modbus fault (their timeouts on the
+wall clock), beside real_time/example3_real_time.yaml."""
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -57,7 +58,9 @@ class ScenarioFile(pytest.File):
             modes = {
                 "virtual": [TimeMode.VIRTUAL],
                 "real": [TimeMode.REAL],
-                "ci": [TimeMode.VIRTUAL]
+                "ci": [plan.time]
+                if "time" in plan.scenario.model_fields_set  # the file says who keeps time
+                else [TimeMode.VIRTUAL]
                 + ([TimeMode.REAL] if plan.name in REAL_TIME_SUBSET else []),
             }[choice]
             for mode in modes:

@@ -121,5 +121,7 @@ safety:
   auto_recover: true
   max_consecutive_overruns: 10
 
+process:
+  realtime_priority: 20            # the poll loop under SCHED_FIFO where the OS allows it
 log:
   path: null
