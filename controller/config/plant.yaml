@@ -129,5 +129,7 @@ sensor_checks:                   # docs/controller.md, "Sensor checks"
   fault_recurrences: 3           # an intermittent contact: 3 fault episodes ...
   fault_window_s: 2.0            # ... within 2 s
 
+process:
+  realtime_priority: 20            # the poll loop under SCHED_FIFO where the OS allows it
 log:
   path: null
