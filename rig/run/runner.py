@@ -493,7 +493,9 @@ class _Run:
                     phase="running",
                     extra=f"polls {self.taps.requests}",
                 )
-                await asyncio.sleep(0.05)
+                # woken at once when the ticker ends: the stop follows the run's last
+                # instant, not up to 50 ms of the controller running on after it
+                await asyncio.wait({ticker}, timeout=0.05)
         finally:
             stop.set()
             await ticker  # re-raises a plant error
