@@ -30,11 +30,10 @@ def _plans() -> list[RunPlan]:
 
 
 # Kinds without a shipped scenario yet, each for a stated reason (docs/scenarios.md, "The
-# fault suite"): the controller does not detect a slow drift (it reads as slip); a lost
-# reply or a reset cost Example 3 a cycle error of 0.2-0.34 s in some real-time runs,
-# not yet understood. The test fails when a kind is added without a scenario, and when
-# one of these gets its scenario (strike it here then).
-NOT_YET = {"drift", "modbus_drop", "modbus_reset"}
+# fault suite"): the controller does not detect a slow drift (it reads as slip). The
+# test fails when a kind is added without a scenario, and when this one gets its
+# scenario (strike it here then).
+NOT_YET = {"drift"}
 
 
 def test_every_fault_kind_has_a_scenario_in_the_fault_suite() -> None:
