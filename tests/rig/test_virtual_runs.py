@@ -108,3 +108,17 @@ def test_a_controller_that_stops_asking_for_time_ends_the_run(tmp_path: Path) ->
         os.kill(pid, 0)  # no orphan: the controller's process is gone
     port = yaml.safe_load((out / "controller.yaml").read_text())["clock"]["port"]
     assert not _listening(port)  # the time service's port is closed
+
+
+def test_the_command_line_chooses_virtual_time_and_run_json_says_so(tmp_path: Path) -> None:
+    from rig.cli.main import main
+
+    scenario = REPO / "scenarios" / "faults" / "drive_trip.yaml"
+    out = tmp_path / "cli"
+    code = main(["run", str(scenario), "--time", "virtual", "--out", str(out), "--no-progress"])
+    assert code == 0
+    info = json.loads((out / "run.json").read_text())
+    assert info["time"] == "virtual"
+    assert info["virtual_time"]["grants"] > 100  # the controller took its time from the rig
+    config = yaml.safe_load((out / "controller.yaml").read_text())
+    assert config["clock"]["kind"] == "served"
