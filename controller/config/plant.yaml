@@ -130,6 +130,9 @@ sensor_checks:                   # docs/controller.md, "Sensor checks"
   fault_window_s: 2.0            # ... within 2 s
 
 process:
-  realtime_priority: 20            # the poll loop under SCHED_FIFO where the OS allows it
+  # the poll loop under SCHED_FIFO at this priority where the OS allows it (e.g. 20 on a
+  # line's IPC); null here: beside the rig's tests, run two at a time on a 2-core
+  # machine, FIFO controllers starved the other run (an SDO answer past its 0.3 s)
+  realtime_priority: null
 log:
   path: null
