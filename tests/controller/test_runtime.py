@@ -233,8 +233,11 @@ def test_closed_loop_trigger_between_polls(make_rig: Callable[..., Rig]) -> None
         # poll: early trigger first): its trigger_planned may follow a moment later
         assert wait_for(lambda: rig.has_event("trigger_planned"))
         planned = [e for e in rig.events() if e["event"] == "trigger_planned"]
-        # planned between polls (the fire instant is not a poll instant)
-        assert planned[0]["fire_at_s"] > planned[0]["at_s"]
+        # planned within the poll interval, not deferred to the next poll (the fire
+        # instant may be the poll's own when the crossing is already due then: the
+        # timing of this real-time test decides which)
+        period_s = plant_config().gateway.poll_period_s
+        assert planned[0]["at_s"] <= planned[0]["fire_at_s"] < planned[0]["at_s"] + period_s
         # one trigger, one pitch: the fake drum sends its acknowledge only every 10 ms,
         # so the runtime may repeat the set-point (4 ms timeout), with the same target
         assert set(drum.set_points) == {1571}
