@@ -498,7 +498,12 @@ class _Run:
                 await asyncio.wait({ticker}, timeout=0.05)
         finally:
             stop.set()
-            await ticker  # re-raises a plant error
+            try:
+                await ticker  # re-raises a plant error
+            finally:
+                # the truth covers the run: rows at the controller's shutdown (whose
+                # instant follows a signal) would make two equal runs' tables differ
+                self.locked.on_row = None
         show.end()
         wall_s = time.monotonic() - started_wall_s
         self.info.wall_s = wall_s
