@@ -248,9 +248,8 @@ class _Client:
     client that has just entered raw mode for ``join_settle_s`` and then flushes them in
     order; nothing is lost, the first frames arrive late by at most that time.
 
-    A client can also be *gated* (virtual time, docs/virtual-time.md): its frames are
-    held until :meth:`CanHub.release_gated`. ``frames_received`` and ``frames_written``
-    count the frames read from and written to its socket (the time master's ledger).
+    ``frames_received`` and ``frames_written`` count the frames read from and written to
+    its socket (virtual time's ledger, docs/virtual-time.md).
     """
 
     def __init__(self, *, name: str, writer: asyncio.StreamWriter) -> None:
@@ -260,8 +259,7 @@ class _Client:
         self.held: list[bytes] = []
         self.held_frames = 0
         self.joining = False
-        self.watched = False  # counted for the time master (CanHub.gate)
-        self.gated = False  # and its frames held
+        self.watched = False  # counted for the time master (CanHub.watch)
         self.closed = False
         self.timed_out = False
         self.frames_received = 0
@@ -271,7 +269,7 @@ class _Client:
         """Write (or hold) one payload; ``frame``: it is a CAN frame (counted)."""
         if self.closed:
             return
-        if self.joining or self.gated:
+        if self.joining:
             self.held.append(payload)
             self.held_frames += frame
         else:
@@ -279,8 +277,8 @@ class _Client:
             self.frames_written += frame
 
     def release(self) -> None:
-        """Write what is held, unless the client is still joining or gated."""
-        if self.joining or self.gated or self.closed:
+        """Write what is held, unless the client is still joining."""
+        if self.joining or self.closed:
             return
         held, self.held = self.held, []
         if held:
@@ -291,14 +289,6 @@ class _Client:
     def joined(self) -> None:
         self.joining = False
         self.release()
-
-    def release_gated(self) -> None:
-        """Write what a gated client holds (it stays gated)."""
-        gated, self.gated = self.gated, False
-        try:
-            self.release()
-        finally:
-            self.gated = gated
 
     def backlog_bytes(self) -> int:
         return self.writer.transport.get_write_buffer_size()
@@ -325,8 +315,7 @@ class CanHub:
         self._delay_timer: asyncio.TimerHandle | None = None
         self._sequence = itertools.count()
         self._port = 0
-        self._gate: Callable[[str], bool] | None = None
-        self._gate_holds = True
+        self._watch: Callable[[str], bool] | None = None
         self._known: dict[str, _Client] = {}  # every client ever connected (the ledger)
         self._wire_bitrate: int | None = None
         self._wire: collections.deque[CanFrame] = collections.deque()
@@ -373,26 +362,15 @@ class CanHub:
             raise CanHubError(f"bit rate must be > 0 bit/s, got {bitrate}")
         self._wire_bitrate = bitrate
 
-    def gate(self, predicate: Callable[[str], bool], *, hold: bool = True) -> None:
-        """Watch every client that enters raw mode from now on and for which
-        ``predicate(name)`` is true: count what it is sent (:meth:`gated_frames_written`)
-        and with ``hold`` keep its frames until :meth:`release_gated` (virtual time)."""
-        self._gate = predicate
-        self._gate_holds = hold
+    def watch(self, predicate: Callable[[str], bool]) -> None:
+        """Count the frames of every client that enters raw mode from now on and for
+        which ``predicate(name)`` is true (:meth:`watched_frames_written`,
+        :meth:`frames_received_from_watched`; virtual time's ledger)."""
+        self._watch = predicate
 
-    def gated_frames_held(self) -> int:
-        """Frames held for gated clients."""
-        return sum(c.held_frames for c in self._clients.values() if c.gated and not c.joining)
-
-    def gated_frames_written(self) -> int:
+    def watched_frames_written(self) -> int:
         """Frames written so far to watched clients (those gone included)."""
         return sum(c.frames_written for c in self._known.values() if c.watched)
-
-    def release_gated(self) -> None:
-        """Write the frames held for gated clients."""
-        for client in list(self._clients.values()):
-            if client.gated:
-                client.release_gated()
 
     def frames_received_from(self, name: str) -> int:
         """Frames read from the client ``name`` so far (0 if never seen)."""
@@ -404,7 +382,7 @@ class CanHub:
         client = self._known.get(name)
         return client.frames_written if client is not None else 0
 
-    def frames_received_from_gated(self) -> int:
+    def frames_received_from_watched(self) -> int:
         """Frames read so far from watched clients (those gone included)."""
         return sum(c.frames_received for c in self._known.values() if c.watched)
 
@@ -581,11 +559,8 @@ class CanHub:
             elif verb == "rawmode" and client.phase is _Phase.AWAIT_MODE and not arguments:
                 client.phase = _Phase.RAW
                 client.writer.write(b"< ok >")
-                # a gated client's frames wait for the time master, who lets them go only
-                # once the client waits on its clock, its handshake long done
-                client.watched = self._gate is not None and self._gate(client.name)
-                client.gated = client.watched and self._gate_holds
-                client.joining = not client.gated
+                client.watched = self._watch is not None and self._watch(client.name)
+                client.joining = True
                 asyncio.get_running_loop().call_later(self.config.join_settle_s, client.joined)
             elif verb == "echo" and not arguments:
                 client.writer.write(b"< echo >")

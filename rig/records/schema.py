@@ -348,7 +348,7 @@ class RunInfo:
     time: str = "real"  # who kept time: "real" or "virtual" (docs/virtual-time.md)
     wall_s: float | None = None  # wall seconds of the run phase
     real_time_factor: float | None = None  # plant seconds per wall second of the run phase
-    virtual_time: dict[str, int] = field(default_factory=dict)  # grants and syncs
+    virtual_time: dict[str, int] = field(default_factory=dict)  # the time master's grants
 
     def write(self, folder: Path) -> None:
         partial = Path(folder) / (RUN_FILE + ".partial")

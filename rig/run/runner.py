@@ -126,15 +126,14 @@ def with_rig_endpoints(
 class _RunWires:
     """What the time master needs of this run's wires (rig.run.virtual_time.Wires): the
     hub's clients (``internal``: the drive host's connection; every other client is the
-    controller's, gated), the drive host's counts and the gateway's byte counts."""
+    controller's, watched), the drive host's counts and the gateway's byte counts."""
 
     def __init__(self, *, hub: CanHub, drives: DriveHost, server: Bl20ModbusServer) -> None:
         self.hub = hub
         self.drives = drives
         self.server = server
         self.internal = frozenset(hub.client_names)
-        # watched, not held: the controller stamps each frame with the instant on it
-        hub.gate(lambda name: name not in self.internal, hold=False)
+        hub.watch(lambda name: name not in self.internal)
 
     def in_flight(self, counts: PeerCounts | None) -> str | None:
         hub = self.hub
@@ -144,7 +143,7 @@ class _RunWires:
             return "frames from the hub to the drives"
         if counts is None:
             return None
-        if counts.can_sent > hub.frames_received_from_gated():
+        if counts.can_sent > hub.frames_received_from_watched():
             return "frames from the controller to the hub"
         for sock, sent in counts.tcp_sent.items():
             traffic = self.server.traffic.get(sock)
@@ -156,14 +155,8 @@ class _RunWires:
         traffic = self.server.traffic.get(sock)
         return traffic is not None and (traffic.sent_bytes > read_bytes or traffic.closed)
 
-    def frames_held(self) -> int:
-        return self.hub.gated_frames_held()
-
     def frames_written(self) -> int:
-        return self.hub.gated_frames_written()
-
-    def release_frames(self) -> None:
-        self.hub.release_gated()
+        return self.hub.watched_frames_written()
 
 
 class _PlantPort:
@@ -509,7 +502,7 @@ class _Run:
         self.info.wall_s = wall_s
         self.info.real_time_factor = self.plant.time_s / wall_s if wall_s > 0 else None
         if self.master is not None:
-            self.info.virtual_time = {"grants": self.master.grants, "syncs": self.master.syncs}
+            self.info.virtual_time = {"grants": self.master.grants}
         self.info.health = self.locked.health.summary()
         self.info.drive_tick_overruns = self._drives_host.tick_overruns
         self.info.hub = {

@@ -86,16 +86,8 @@ class Wires(Protocol):
         address) beyond ``read_bytes``, or has closed it."""
         ...
 
-    def frames_held(self) -> int:
-        """Frames the hub holds for the controller (not yet written to its socket)."""
-        ...
-
     def frames_written(self) -> int:
         """Frames written to the controller's socket so far."""
-        ...
-
-    def release_frames(self) -> None:
-        """Write the held frames to the controller's socket."""
         ...
 
 
@@ -116,7 +108,6 @@ class _Peer:
     until_s: float = math.inf
     sock: str | None = None
     counts: PeerCounts | None = None
-    resume: PeerState = PeerState.RUNNING  # the state an ack returns to
     since_wall_s: float = field(default_factory=time.monotonic)
 
 
@@ -134,7 +125,6 @@ class TimeMaster:
         self.peer: _Peer | None = None
         self.hang: str | None = None
         self.grants = 0
-        self.syncs = 0
         self.stopping = False  # the rig is stopping the controller
         self._holds: list[str] = []
         self._server: asyncio.Server | None = None
@@ -215,7 +205,6 @@ class TimeMaster:
             peer.counts = PeerCounts.from_message(message["counts"])
         if op == "hello":
             peer.pid = int(message.get("pid", peer.pid or 0))  # the controller's own
-            peer.resume = PeerState.RUNNING
             self._sync(peer)
         elif op == "wait":
             peer.seq = int(message["seq"])
@@ -226,9 +215,7 @@ class TimeMaster:
         elif op == "ack":
             if peer.state is not PeerState.SYNCING:
                 raise VirtualTimeError(f"ack without a time message (state {peer.state.value})")
-            assert self.wires is not None
-            self.wires.release_frames()
-            peer.state = peer.resume
+            peer.state = PeerState.RUNNING  # a time is sent only in answer to hello
         elif op == "run":
             if int(message.get("seq", -1)) == peer.seq and peer.state is PeerState.WAITING:
                 peer.state = PeerState.RUNNING
@@ -238,11 +225,10 @@ class TimeMaster:
             raise VirtualTimeError(f"unknown op {op!r}")
 
     def _sync(self, peer: _Peer) -> None:
-        """Move the controller's clock to now (it acks, then held frames go)."""
+        """Give the controller its first time (the answer to its hello; it acks)."""
         assert self.wires is not None
         self._send(peer, {"op": "time", "t": self.now_s, "expect_can": self.wires.frames_written()})
         peer.state = PeerState.SYNCING
-        self.syncs += 1
 
     def _grant(self, peer: _Peer, *, readable: bool) -> None:
         assert self.wires is not None
@@ -277,14 +263,10 @@ class TimeMaster:
         return None
 
     def act(self) -> bool:
-        """Do what is due at ``now_s`` (a sync for held frames, a grant); True if acted."""
+        """Grant the controller's wait if it is due at ``now_s``; True if granted."""
         peer = self.peer
         if peer is None or peer.state is not PeerState.WAITING or self.wires is None:
             return False
-        if self.wires.frames_held():
-            peer.resume = PeerState.WAITING
-            self._sync(peer)
-            return True
         readable = peer.sock is not None and self.wires.readable(
             peer.sock, (peer.counts.tcp_read.get(peer.sock, 0) if peer.counts else 0)
         )

@@ -37,22 +37,26 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool:
     return helpers.wait_for(predicate, timeout_s, interval_s=0.02)
 
 
+def hub_can_config(can: CanConfig, *, port: int, **over: float) -> CanConfig:
+    """``can`` pointed at the test hub on 127.0.0.1:``port`` (socketcand), ``over`` set."""
+    return CanConfig.model_validate(
+        {
+            **can.model_dump(),
+            "interface": "socketcand",
+            "channel": "can0",
+            "bitrate": None,
+            "options": {"host": "127.0.0.1", "port": port},
+            **over,
+        }
+    )
+
+
 @pytest.fixture
 def emulated() -> Iterator[tuple[DriveBus, HubHandle]]:
     hub = start_hub()
     peer = Peer(python_peer("rig.cli", "drives", "--bus", hub.url))
     cfg = plant_config()
-    can_cfg = CanConfig.model_validate(
-        {
-            **cfg.can.model_dump(),
-            "interface": "socketcand",
-            "channel": "can0",
-            "bitrate": None,
-            "options": {"host": "127.0.0.1", "port": hub.port},
-            "sdo_timeout_s": 1.0,
-            "enable_timeout_s": 5.0,
-        }
-    )
+    can_cfg = hub_can_config(cfg.can, port=hub.port, sdo_timeout_s=1.0, enable_timeout_s=5.0)
     bus = DriveBus(config=can_cfg, singulation=cfg.singulation, clock=MonotonicClock())
     try:
         bus.open()
@@ -210,15 +214,7 @@ def test_every_frame_is_counted_sent_and_taken_in() -> None:
     frames: list[CanFrame] = []
     hub.call(lambda: hub.hub.add_tap(frames.append))
     cfg = plant_config()
-    can_cfg = CanConfig.model_validate(
-        {
-            **cfg.can.model_dump(),
-            "interface": "socketcand",
-            "channel": "can0",
-            "bitrate": None,
-            "options": {"host": "127.0.0.1", "port": hub.port},
-        }
-    )
+    can_cfg = hub_can_config(cfg.can, port=hub.port)
     clock = MonotonicClock()
     bus = DriveBus(config=can_cfg, singulation=cfg.singulation, clock=clock)
     other: can.BusABC | None = None

@@ -1,5 +1,5 @@
 """The time master on its own: the virtual loop's jumps, the protocol with a scripted
-controller clock (a thread speaking docs/virtual-time.md's messages), held frames, socket
+controller clock (a thread speaking docs/virtual-time.md's messages), socket
 waits and the watchdog."""
 
 from __future__ import annotations
@@ -18,15 +18,12 @@ from rig.run.virtual_time import PeerCounts, TimeMaster, run_virtual, wall_timeo
 
 
 class FakeWires:
-    """Wires with a settable state (what the hub holds, what is in flight)."""
+    """Wires with a settable state (what is in flight, which sockets are readable)."""
 
     def __init__(self) -> None:
-        self.held = 0
         self.written = 0
-        self.released: list[float] = []
         self.flight: str | None = None
         self.readable_socks: set[str] = set()
-        self.master: TimeMaster | None = None
 
     def in_flight(self, counts: PeerCounts | None) -> str | None:
         return self.flight
@@ -34,18 +31,8 @@ class FakeWires:
     def readable(self, sock: str, read_bytes: int) -> bool:
         return sock in self.readable_socks
 
-    def frames_held(self) -> int:
-        return self.held
-
     def frames_written(self) -> int:
         return self.written
-
-    def release_frames(self) -> None:
-        assert self.master is not None
-        if self.held:
-            self.released.append(self.master.now_s)
-        self.written += self.held
-        self.held = 0
 
 
 class ScriptedClock:
@@ -55,7 +42,6 @@ class ScriptedClock:
         self.sock = socket.create_connection(("127.0.0.1", port))
         self.file = self.sock.makefile("rwb")
         self.seen: list[dict[str, Any]] = []
-        self.loop: asyncio.AbstractEventLoop | None = None  # the rig's loop
 
     def send(self, **message: Any) -> None:
         self.file.write(json.dumps(message).encode() + b"\n")
@@ -104,12 +90,10 @@ def _serve_one(master: TimeMaster, script: Any) -> Any:
 
     async def main(_: TimeMaster) -> Any:
         await master.start()
-        loop = asyncio.get_running_loop()
         result: dict[str, Any] = {}
 
         def body() -> None:
             clock = ScriptedClock(master.port)
-            clock.loop = loop
             try:
                 result["value"] = script(clock)
             except BaseException as exc:  # reported in the loop below
@@ -135,7 +119,6 @@ def _serve_one(master: TimeMaster, script: Any) -> Any:
 def test_a_sleeping_controller_is_granted_at_its_instant_and_time_waits_for_it() -> None:
     master = TimeMaster()
     master.wires = FakeWires()
-    master.wires.master = master
 
     def script(clock: ScriptedClock) -> list[float]:
         clock.send(op="hello", pid=1)
@@ -158,42 +141,9 @@ def test_a_sleeping_controller_is_granted_at_its_instant_and_time_waits_for_it()
     assert master.grants == 3
 
 
-def test_frames_held_for_a_waiting_controller_go_after_its_ack() -> None:
-    master = TimeMaster()
-    wires = FakeWires()
-    wires.master = master
-    master.wires = wires
-
-    async def frames_at(at_s: float) -> None:
-        await asyncio.sleep(at_s)
-        wires.held += 2  # the hub holds two frames for the controller at at_s
-
-    def script(clock: ScriptedClock) -> list[dict[str, Any]]:
-        clock.send(op="hello", pid=1)
-        clock.receive()
-        clock.send(op="ack", counts={})
-        assert clock.loop is not None
-        asyncio.run_coroutine_threadsafe(frames_at(0.010), clock.loop)
-        clock.send(op="wait", seq=1, until=0.04, sock=None, counts={})
-        sync = clock.receive()
-        assert wires.released == []  # nothing goes before the controller's clock is there
-        clock.send(op="ack", counts={"can_taken": 0})
-        grant = clock.receive()
-        clock.send(op="bye")
-        return [sync, grant]
-
-    sync, grant = _serve_one(master, script)
-    assert sync == {"op": "time", "t": pytest.approx(0.010), "expect_can": 0}
-    assert wires.released == pytest.approx([0.010])
-    assert grant["op"] == "grant"
-    assert grant["t"] == pytest.approx(0.04)
-    assert grant["expect_can"] == 2  # the controller must have taken both in first
-
-
 def test_a_socket_wait_ends_when_the_rig_has_written_or_at_its_deadline() -> None:
     master = TimeMaster()
     wires = FakeWires()
-    wires.master = master
     master.wires = wires
 
     def script(clock: ScriptedClock) -> list[tuple[float, bool]]:
@@ -216,7 +166,6 @@ def test_a_socket_wait_ends_when_the_rig_has_written_or_at_its_deadline() -> Non
 def test_messages_in_flight_hold_time() -> None:
     master = TimeMaster()
     wires = FakeWires()
-    wires.master = master
     wires.flight = "frames from the drives to the hub"
     master.wires = wires
 
@@ -239,7 +188,6 @@ def test_a_controller_that_stops_asking_for_time_is_named_by_the_watchdog(
     monkeypatch.setattr(virtual_time, "WATCHDOG_S", 0.5)
     master = TimeMaster()
     wires = FakeWires()
-    wires.master = master
     master.wires = wires
 
     def script(clock: ScriptedClock) -> str | None:
