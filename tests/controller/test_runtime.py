@@ -227,6 +227,9 @@ def test_closed_loop_trigger_between_polls(make_rig: Callable[..., Rig]) -> None
     try:
         drum = rig.drives[DriveRole.SINGULATOR]
         assert wait_for(lambda: len(drum.set_points) >= 1)
+        # the drum takes the set-point before the runtime writes its trigger_sent record
+        # (the frame goes out first, then the log): wait for the record too
+        assert wait_for(lambda: rig.has_event("trigger_sent"))
         sent = [e for e in rig.events() if e["event"] == "trigger_sent"]
         assert len(sent) == 1
         # a trigger due at once is sent before its poll's events are written (runtime
