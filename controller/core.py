@@ -45,6 +45,7 @@ from controller.plausibility import (
     LavSample,
     RecurrenceCounter,
     StaleImageMonitor,
+    beside_a_plausible_edge,
     lah_offset_interval,
     lav_pass_at_height,
 )
@@ -243,6 +244,7 @@ class ControllerCore:
     _lav_pass: list[LavSample] = field(default_factory=list, repr=False)
     _lav_last_empty: LavSample | None = field(default=None, repr=False)
     _lav_ref: tuple[int, LavPass] | None = field(default=None, repr=False)
+    _lav_ref_slipped: bool = field(default=False, repr=False)
     _lav_pass_spoilt: bool = field(default=False, repr=False)
     _lav_at_s: float | None = field(default=None, repr=False)
     _now_s: float = field(default=0.0, repr=False)
@@ -428,8 +430,12 @@ class ControllerCore:
         front = rear = None
         if c1 is not None and self.config.slip.surface_reference is SurfaceReference.DRIVE:
             self._lav_track(reading=reading, c1=c1, live=not repeated)
-            if self._slip["lah1"].alarm_until_s is not None:
-                self._lav_ref = None  # a slip moved the object on the belt
+            if self._slip["lah1"].alarm_until_s is not None and self._lav_ref is not None:
+                # A slip moves the whole object on the belt: both edges leave where the
+                # LAV put them.  An edge that leaves while the other stays is the edge's
+                # fault (a drift, an offset, a stuck value read as slip): from here on
+                # each edge is judged only while the other one is plausible.
+                self._lav_ref_slipped = True
             lah1 = reading.lah1
             if self._lav_ref is not None and lah1 is not None and not hold:
                 ident, seen = self._lav_ref
@@ -474,6 +480,10 @@ class ControllerCore:
                         ),
                         seen.rear.widened(lav_spread),
                     )
+        if self._lav_ref_slipped:
+            front, rear = beside_a_plausible_edge(
+                front, rear, band_m=self.config.sensor_checks.edge_band_m
+            )
         if not hold:
             for name, array, pair_front, pair_rear in (
                 ("lah1", sensors.lah1, front, rear),
@@ -537,6 +547,7 @@ class ControllerCore:
         )
         objects = self._queue.objects
         self._lav_ref = None if seen is None or not objects else (objects[-1].ident, seen)
+        self._lav_ref_slipped = False
         self._lav_pass.clear()
 
     def _lbb_riding(self, leading_m: float) -> bool:

@@ -194,6 +194,29 @@ def lav_pass_at_height(
     )
 
 
+EdgeAgainstLav = tuple[Interval, Interval]
+"""An LAH edge's offset interval and the LAV's for the same end of the same object."""
+
+
+def beside_a_plausible_edge(
+    front: EdgeAgainstLav | None, rear: EdgeAgainstLav | None, *, band_m: float
+) -> tuple[EdgeAgainstLav | None, EdgeAgainstLav | None]:
+    """After a slip alarm on an object: which of its edges may still be judged.
+
+    A slip moves the whole object on the belt, so both of its edges leave where the LAV
+    put them; a fault of one channel (an offset, a drift, a stuck value: read as slip
+    while that edge was the only one in view) moves one edge only.  So an edge is judged
+    only while the other one is in view and still lies within ``band_m`` of the LAV's
+    (the object has not moved on the belt); when both have moved (a slip) or the other
+    is not in view, neither is.
+    """
+
+    def plausible(pair: EdgeAgainstLav | None) -> bool:
+        return pair is not None and pair[0].gap_m(pair[1]) <= band_m
+
+    return (front if plausible(rear) else None, rear if plausible(front) else None)
+
+
 @dataclass(kw_only=True)
 class EdgeMonitor:
     """Judges one LAH's edges: their order, and each edge against where the LAV put
@@ -245,8 +268,8 @@ class EdgeMonitor:
         leading_m: float | None,
         trailing_m: float | None,
         empty: bool,
-        front: tuple[Interval, Interval] | None = None,
-        rear: tuple[Interval, Interval] | None = None,
+        front: EdgeAgainstLav | None = None,
+        rear: EdgeAgainstLav | None = None,
     ) -> bool:
         """Feed one poll; returns the verdict (latched).
 

@@ -206,7 +206,16 @@ class _EdgeDrift:
             self.reset()
             return None
         last = self._last_offset_m
-        if last is not None and abs(offset_m - last) > allowed_step_m:
+        # Another object's edge: a step beyond what one poll's travel allows, from the
+        # last sample believed and from the one held back (after a held-back step the
+        # last believed sample is two polls' travel behind: an object held still on a
+        # belt faster than ``jump_m`` per poll steps so every poll).
+        pending = self._pending_m
+        if (
+            last is not None
+            and abs(offset_m - last) > allowed_step_m
+            and (pending is None or abs(offset_m - pending) > allowed_step_m)
+        ):
             self.reset()
             last = None
         if last is not None and abs(offset_m - last) > self.suspect_step_m:

@@ -10,6 +10,7 @@ from controller.plausibility import (
     Interval,
     LavSample,
     RecurrenceCounter,
+    beside_a_plausible_edge,
     lah_offset_interval,
     lav_pass_at_height,
 )
@@ -122,3 +123,31 @@ def test_recurring_episodes_within_the_window() -> None:
 def test_one_long_fault_is_one_episode() -> None:
     counter = RecurrenceCounter(count=3, window_s=2.0)
     assert all(counter.update(now_s=k * 0.04, faulty=True) is None for k in range(40))
+
+
+def test_after_a_slip_an_edge_is_judged_only_beside_a_plausible_one() -> None:
+    lav_front = Interval(low_m=0.10, high_m=0.112)
+    lav_rear = Interval(low_m=-0.10, high_m=-0.088)
+
+    def at(low_m: float) -> Interval:
+        return Interval(low_m=low_m, high_m=low_m + 0.005)
+
+    front_moved = (at(0.14), lav_front)  # 28 mm beyond the LAV's interval
+    front_kept = (at(0.105), lav_front)
+    rear_moved = (at(-0.13), lav_rear)
+    rear_kept = (at(-0.095), lav_rear)
+    band = 0.010
+    # one edge moved, the other stayed: the moved one is judged (the one that stayed is
+    # not: its own partner is implausible)
+    assert beside_a_plausible_edge(front_moved, rear_kept, band_m=band) == (front_moved, None)
+    assert beside_a_plausible_edge(front_kept, rear_moved, band_m=band) == (None, rear_moved)
+    # neither moved: both are judged (and found plausible)
+    assert beside_a_plausible_edge(front_kept, rear_kept, band_m=band) == (front_kept, rear_kept)
+    # both moved (a slip): neither is judged
+    assert beside_a_plausible_edge(front_moved, rear_moved, band_m=band) == (None, None)
+    # the other edge not in view: nothing to tell a slip from a fault with
+    assert beside_a_plausible_edge(front_moved, None, band_m=band) == (None, None)
+    assert beside_a_plausible_edge(None, rear_moved, band_m=band) == (None, None)
+    # within the band the other edge still counts as where the LAV put it
+    rear_in_band = (at(lav_rear.low_m - 0.005 - 0.9 * band), lav_rear)
+    assert beside_a_plausible_edge(front_moved, rear_in_band, band_m=band)[0] == front_moved

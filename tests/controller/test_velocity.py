@@ -227,6 +227,32 @@ def test_drift_detector_ignores_a_filter_transient_and_sees_a_stuck_object() -> 
     assert min(alarms) <= 22
 
 
+@pytest.mark.parametrize("belt_speed", [0.3, 1.0, 2.0])
+def test_drift_detector_sees_an_object_that_never_rides_a_fast_belt(belt_speed: float) -> None:
+    # An edge that stands still from its first reading while the belt runs (a bird
+    # stuck at the array's upstream end, or a drifting signal read as an edge there):
+    # every poll its offset steps by the belt's travel, 80 mm at 2 m/s, more than the
+    # jump allowance (30 mm). Each step is held back one poll and believed when the
+    # next continues it in a straight line; it must never be taken for another object.
+    det = DriftSlipDetector(threshold_m=0.006, reference_samples=3, settle_samples=1)
+    alarms = []
+    for k in range(20):
+        now = k * T
+        out = det.update(
+            now_s=now,
+            leading_m=0.03,
+            trailing_m=None,
+            belt_position_m=belt_speed * now,
+            belt_speed_m_s=belt_speed,
+        )
+        if out.slipping:
+            alarms.append(k)
+    # settle 1, then three references among every other sample (the held-back ones are
+    # not used), then the first drift: by poll 10 whatever the speed
+    assert alarms, "the held object was never alarmed"
+    assert min(alarms) <= 10, alarms
+
+
 def test_settle_samples_delay_the_reference() -> None:
     det = DriftSlipDetector(threshold_m=0.006, reference_samples=2, settle_samples=5)
     outs = [

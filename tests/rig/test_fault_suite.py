@@ -29,16 +29,9 @@ def _plans() -> list[RunPlan]:
     return [plan for path in SUITE for plan in load_plans(path)]
 
 
-# Kinds without a shipped scenario yet, each for a stated reason (docs/scenarios.md, "The
-# fault suite"): the controller does not detect a slow drift (it reads as slip). The
-# test fails when a kind is added without a scenario, and when this one gets its
-# scenario (strike it here then).
-NOT_YET = {"drift"}
-
-
 def test_every_fault_kind_has_a_scenario_in_the_fault_suite() -> None:
     used = {fault.kind for plan in _plans() for fault in plan.faults}
-    assert set(REGISTRY) - used == NOT_YET
+    assert set(REGISTRY) - used == set()
 
 
 def test_every_fault_scenario_asserts_the_controllers_answer() -> None:
