@@ -22,6 +22,9 @@ Pure (no I/O, no clock reads: ``now_s`` is given).  Two judges, one per drive ea
   ``tracking_start_s``: a belt starting from
   rest may be held a moment (and the rig holds its plant still while it settles).
 
+And :class:`FrameArrivals`, which dates a frame by the bus's own stamp rather than by
+the moment the controller's listener got to it.
+
 Figures and limits: docs/controller.md ("Drive data: age and tracking").
 """
 
@@ -35,6 +38,48 @@ from controller.config import DrivesConfig
 
 # The echo is asked for only once the conveyor reads standing: within this of 0 (m/s).
 STANDING_M_S = 0.02
+
+
+@dataclass(kw_only=True)
+class FrameArrivals:
+    """When a CAN frame arrived, on the controller's clock, from the bus's stamp.
+
+    A frame's listener runs in python-can's notifier thread, which a busy host can hold
+    back by tens of milliseconds (seen here beside a busy process: 4 ms median, 21-36 ms
+    at the 90th percentile, 86 ms at worst); a position actual dated by that moment is
+    carried too little (0.5 m/s x 20 ms = 10 mm), which reads as slip. The bus interface
+    stamps each frame as it takes it (SocketCAN in the kernel, socketcand at its server,
+    the rig's hub at its send) on a clock of its own (wall time for SocketCAN), so the
+    stamp's offset to the controller's clock is learnt: the least ``receipt - stamp``
+    over the last ``window_s`` is that offset plus the bus's own least latency, and a
+    frame arrived at its stamp plus that. The arrival is kept within
+    ``[receipt - max_lateness_s, receipt]``: a stamp clock that stepped, or a frame
+    without a stamp, falls back to its receipt.
+
+    Attributes:
+        window_s: the span of receipts the least offset is taken over (s): long enough
+            to hold frames that came at once, short enough to follow a stamp clock's drift.
+        max_lateness_s: the most a frame's receipt is believed to lag its arrival (s).
+    """
+
+    window_s: float = 2.0
+    max_lateness_s: float = 0.2
+    _offsets: deque[tuple[float, float]] = field(default_factory=deque, repr=False)
+
+    def arrival_s(self, *, stamp_s: float | None, receipt_s: float) -> float:
+        """The frame's arrival on the controller's clock (s) from its bus stamp
+        ``stamp_s`` and the instant its listener ran, ``receipt_s``."""
+        if stamp_s is None or not math.isfinite(stamp_s) or stamp_s <= 0.0:
+            return receipt_s
+        offset = receipt_s - stamp_s
+        # A sliding-window minimum: the deque's offsets increase from front to back.
+        while self._offsets and self._offsets[-1][1] >= offset:
+            self._offsets.pop()
+        self._offsets.append((receipt_s, offset))
+        while self._offsets[0][0] < receipt_s - self.window_s:
+            self._offsets.popleft()
+        arrival = stamp_s + self._offsets[0][1]
+        return min(receipt_s, max(arrival, receipt_s - self.max_lateness_s))
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -75,7 +75,7 @@ from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError, SdoEr
 from controller.clock import Clock, Traffic
 from controller.config import CanConfig, SingulationConfig
 from controller.core import DriveActuals
-from controller.drive_health import DataAgeReading
+from controller.drive_health import DataAgeReading, FrameArrivals
 from controller.errors import DriveError
 
 CW_ENABLE_OPERATION = 0x000F
@@ -413,6 +413,7 @@ class DriveBus:
         self._clock = clock
         self._stop = threading.Event()  # for the clock's waits; never set: they time out
         self._lock = threading.Lock()
+        self._arrivals = FrameArrivals()  # the bus's frame stamps on our clock
         self._network: canopen.Network | None = None
         self._drives: dict[DriveRole, _DriveState] = {}
 
@@ -486,7 +487,11 @@ class DriveBus:
 
         def on_tpdo(pdo_map: Any) -> None:
             with self._lock:
-                now_s = self._clock.now_s()
+                # Dated by the bus's stamp, not by when this thread got to it (a busy
+                # host holds the notifier thread back: controller/drive_health.py).
+                now_s = self._arrivals.arrival_s(
+                    stamp_s=pdo_map.timestamp, receipt_s=self._clock.now_s()
+                )
                 if carries_position:
                     state.last_position_at_s = now_s
                     return

@@ -12,7 +12,13 @@ import pytest
 
 from controller.config import DrivesConfig
 from controller.core import ControllerCore, DriveActuals, PollInputs
-from controller.drive_health import DataAgeJudge, DataAgeReading, TrackingJudge, echo_wanted
+from controller.drive_health import (
+    DataAgeJudge,
+    DataAgeReading,
+    FrameArrivals,
+    TrackingJudge,
+    echo_wanted,
+)
 from controller.safety import Mode, SafeCause
 from tests.controller.helpers import image, plant_config
 
@@ -326,3 +332,45 @@ def test_drive_data_fields_default_to_fresh(speed: float) -> None:
     reading = DriveActuals(velocity_m_s=speed, position_m=0.0).age
     assert reading == DataAgeReading()
     assert DataAgeJudge(limit_s=LIMIT).update(now_s=0.0, reading=reading) == []
+
+
+# ---------------------------------------------------------------- frame arrivals
+
+EPOCH_OFFSET_S = 1.7e9  # a SocketCAN stamp is wall time; the controller's clock is not
+
+
+def test_a_frame_held_back_by_the_listener_is_dated_by_its_stamp() -> None:
+    arrivals = FrameArrivals()
+    # the bus's own latency is 0.1 ms; the listener ran 0.1, 20 and 5 ms after arrival
+    sent_s = [10.000, 10.002, 10.004]
+    lags_s = [0.0001, 0.0201, 0.0051]
+    got = [
+        arrivals.arrival_s(stamp_s=t + EPOCH_OFFSET_S, receipt_s=t + lag)
+        for t, lag in zip(sent_s, lags_s, strict=True)
+    ]
+    assert got[0] == pytest.approx(10.0001, abs=1e-6)
+    # 20 ms late to its listener, dated 0.1 ms after it was sent, like the first
+    assert got[1] == pytest.approx(10.0021, abs=1e-6)
+    assert got[2] == pytest.approx(10.0041, abs=1e-6)
+
+
+def test_frame_arrivals_follow_a_drifting_stamp_clock_within_the_window() -> None:
+    arrivals = FrameArrivals(window_s=1.0)
+    # the stamp clock runs 100 ppm slow: after 10 s it is 1 ms behind
+    for k in range(1001):
+        t = 0.01 * k
+        got = arrivals.arrival_s(stamp_s=100.0 + t * (1 - 1e-4), receipt_s=t + 0.0002)
+    # only the last second's offsets count: the estimate is within 0.1 ms of the truth
+    assert got == pytest.approx(10.0002, abs=1e-4)
+
+
+def test_frame_arrivals_fall_back_to_the_receipt() -> None:
+    arrivals = FrameArrivals(max_lateness_s=0.2)
+    assert arrivals.arrival_s(stamp_s=None, receipt_s=5.0) == 5.0
+    assert arrivals.arrival_s(stamp_s=math.nan, receipt_s=5.0) == 5.0
+    assert arrivals.arrival_s(stamp_s=0.0, receipt_s=5.0) == 5.0
+    arrivals.arrival_s(stamp_s=1000.0, receipt_s=10.0)
+    # the stamp clock stepped back 3 s: the arrival is never put before receipt - 0.2 s
+    assert arrivals.arrival_s(stamp_s=997.0 + 0.01, receipt_s=10.01) == pytest.approx(9.81)
+    # nor after the receipt
+    assert arrivals.arrival_s(stamp_s=1000.5, receipt_s=10.02) == pytest.approx(10.02)
