@@ -27,6 +27,7 @@ from rig.faults.targets import (
     FaultError,
     FaultTargets,
     Group,
+    HostLoadPort,
     PlantInputsPort,
     PlantValue,
     Undo,
@@ -512,6 +513,26 @@ class PlantInputFault(FaultKind):
         return lambda: port.set_inputs(before)
 
 
+# ---------------------------------------------------------------- host
+class HostLoadFault(FaultKind):
+    """``processes`` busy processes on the controller's host, each busy for ``duty`` of
+    every 10 ms (1: a busy loop), at the controller's priority, until the fault's end.
+
+    What it tests is the controller's host timing, so it means something only in real
+    time: in virtual time the rig keeps every participant's time and a busy neighbour
+    changes no result (it still runs, and makes the run slower).
+    """
+
+    group: ClassVar[Group] = Group.HOST
+    kind: Literal["host_load"]
+    processes: int = Field(default=1, ge=1, le=8)
+    duty: float = Field(default=1.0, gt=0.0, le=1.0)
+
+    def apply(self, targets: FaultTargets, *, seed: int) -> Undo:
+        port: HostLoadPort = targets.host
+        return port.start(processes=self.processes, duty=self.duty)
+
+
 Fault = Annotated[
     WireBreakFault
     | ShortToSupplyFault
@@ -537,7 +558,8 @@ Fault = Annotated[
     | DriveLocalSpeedFault
     | BeamStuckBlockedFault
     | BeamStuckMadeFault
-    | PlantInputFault,
+    | PlantInputFault
+    | HostLoadFault,
     Field(discriminator="kind"),
 ]
 

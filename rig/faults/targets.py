@@ -8,7 +8,8 @@ group needs, and nothing more:
 - CAN bus: the hub's ``BusFaults`` and ``CanHub.bus_off`` (:class:`BusFaultPort`);
 - drive: :class:`DrivePort`, the drives by node id (``Cia402Drive.inject_fault`` /
   ``clear_fault``) and the plant's drive-speed override;
-- sensor and plant: :class:`PlantInputsPort`, the plant's inputs.
+- sensor and plant: :class:`PlantInputsPort`, the plant's inputs;
+- host: :class:`HostLoadPort`, busy processes beside the controller on the rig's host.
 
 :class:`FaultTargets` bundles the ports a rig has. The full rig (rig/run/runner.py) has
 all of them; ``hilrig gateway`` has the wiring and Modbus ports only, and a fault of
@@ -50,6 +51,7 @@ class Group(StrEnum):
     DRIVE = "drive"
     SENSOR = "sensor"
     PLANT = "plant"
+    HOST = "host"
 
 
 GROUP_TARGETS: Mapping[Group, str] = {
@@ -59,6 +61,7 @@ GROUP_TARGETS: Mapping[Group, str] = {
     Group.DRIVE: "a CiA 402 drive",
     Group.SENSOR: "a line array of the plant model",
     Group.PLANT: "the plant model's inputs",
+    Group.HOST: "the host the controller runs on (busy processes beside it)",
 }
 """What each group acts on, in words (for error messages and docs)."""
 
@@ -91,6 +94,15 @@ class DriveFaultTarget(Protocol):
     def inject_fault(self, fault: DriveFault) -> None: ...
 
     def clear_fault(self, fault: DriveFault) -> None: ...
+
+
+class HostLoadPort(Protocol):
+    """Busy processes on the controller's host (rig/run/host_load.py)."""
+
+    def start(self, *, processes: int, duty: float) -> Undo:
+        """Start ``processes`` processes, each busy for ``duty`` of every 10 ms;
+        returns what ends them."""
+        ...
 
 
 class WiringPort:
@@ -171,7 +183,8 @@ class FaultTargets:
     ``gateway`` (with ``clock``, the gateway's time base): the wiring port;
     ``protocol``: the Modbus port; ``hub``: the CAN bus port; ``drives`` (node id ->
     drive, with ``override_drive_speed``): the drive port; ``set_plant_inputs`` (and
-    ``get_plant_inputs``, to put inputs back): the sensor and plant port. Raises
+    ``get_plant_inputs``, to put inputs back): the sensor and plant port; ``host``: the
+    host-load port. Raises
     FaultError for a port given only in part.
     """
 
@@ -186,6 +199,7 @@ class FaultTargets:
         get_plant_inputs: Callable[[Sequence[str]], Mapping[str, PlantValue]] | None = None,
         override_drive_speed: Callable[[int, float | None], None] | None = None,
         clock: Clock | None = None,
+        host: HostLoadPort | None = None,
         seed: int = 0,
     ) -> None:
         if gateway is not None and clock is None:
@@ -198,6 +212,7 @@ class FaultTargets:
         )
         self._modbus = protocol
         self._bus = hub
+        self._host = host
         self._drive = (
             None
             if drives is None or override_drive_speed is None
@@ -219,6 +234,7 @@ class FaultTargets:
             Group.DRIVE: self._drive,
             Group.SENSOR: self._plant,
             Group.PLANT: self._plant,
+            Group.HOST: self._host,
         }
         return frozenset(group for group, port in ports.items() if port is not None)
 
@@ -251,6 +267,11 @@ class FaultTargets:
     def plant(self) -> PlantInputsPort:
         """The plant-inputs port, for the plant kinds. Raises FaultError if none."""
         return _present(self._plant, Group.PLANT)
+
+    @property
+    def host(self) -> HostLoadPort:
+        """The host-load port. Raises FaultError if these targets have none."""
+        return _present(self._host, Group.HOST)
 
 
 PortT = TypeVar("PortT")

@@ -55,6 +55,7 @@ from rig.plant.simulate import ensure_fmu
 from rig.records.canopen import controlword_cob_ids
 from rig.records.schema import CONTROLLER_CONNECTION, STOP_REQUESTED, RunInfo
 from rig.records.trace import TraceRecorder
+from rig.run.host_load import BusyProcesses
 from rig.run.peers import peer_belongs_to
 from rig.run.progress import Progress
 from rig.run.taps import InterfaceTaps
@@ -304,6 +305,8 @@ class _Run:
         stack.push_async_callback(drives_host.close)
         if self.master is not None:
             self.master.wires = _RunWires(hub=self.hub, drives=drives_host, server=self.server)
+        self.host_load = BusyProcesses()
+        stack.callback(self.host_load.close)
         self.faults = self._fault_scheduler(port, {d.config.node_id: d for d in self.drives})
         self._trace = trace
         self._drives_host = drives_host
@@ -326,6 +329,7 @@ class _Run:
                 get_plant_inputs=self.locked.read,
                 override_drive_speed=port.override,
                 clock=self.clock,
+                host=self.host_load,
                 seed=self.plan.scenario.seed,
             ),
             on_switch=self.taps.fault,

@@ -11,6 +11,7 @@ group's port.
 
 from __future__ import annotations
 
+import os
 import statistics
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -33,9 +34,10 @@ from emulators.canbus.cia402_drive import Cia402Drive, build_rig_drives
 from emulators.canbus.cia402_state_machine import State402
 from emulators.canbus.drive_port import FirstOrderPlant
 from emulators.canbus.hub import CanHub
-from rig.faults.kinds import REGISTRY, Fault, FaultKind
+from rig.faults.kinds import REGISTRY, Fault, FaultKind, HostLoadFault
 from rig.faults.scheduler import FaultScheduler
 from rig.faults.targets import FaultError, FaultTargets, Group
+from rig.run.host_load import BusyProcesses
 
 EXPECTED_KINDS: Mapping[str, Group] = {
     **dict.fromkeys(
@@ -69,6 +71,7 @@ EXPECTED_KINDS: Mapping[str, Group] = {
     ),
     **dict.fromkeys(("beam_stuck_blocked", "beam_stuck_made"), Group.SENSOR),
     "plant_inputs": Group.PLANT,
+    "host_load": Group.HOST,
 }
 """The 24 kinds of issue "The house" and foreign_writer (issue "Every fault with its safe
 reaction"), by group, written out (not read from the code)."""
@@ -101,6 +104,7 @@ class Rig:
     plant_inputs: list[dict[str, float | int | bool]] = field(default_factory=list)
     overrides: list[tuple[int, float | None]] = field(default_factory=list)
     foreign: list[tuple[int, int | None]] = field(default_factory=list)  # (address, exc code)
+    host: BusyProcesses = field(default_factory=BusyProcesses)  # real processes, ended by PID
 
     def targets(self, group: Group) -> FaultTargets:
         """Targets holding ``group``'s port and nothing else."""
@@ -116,6 +120,7 @@ class Rig:
             Group.PLANT: lambda: FaultTargets(
                 set_plant_inputs=self._record_inputs, get_plant_inputs=self._read_inputs
             ),
+            Group.HOST: lambda: FaultTargets(host=self.host),
         }
         return ports[group]()
 
@@ -211,6 +216,7 @@ def rig() -> Iterator[Rig]:
         rig.heard()  # the boot-up frames
         yield rig
     finally:
+        rig.host.close()
         for drive in drives.values():
             drive.detach()
         bus.shutdown()
@@ -500,6 +506,17 @@ def _heartbeat_off(rig: Rig, _fault: FaultKind) -> None:
     assert _heartbeats(rig, 3, ticks=5) == 5
 
 
+def _busy_on(rig: Rig, fault: FaultKind) -> None:
+    assert isinstance(fault, HostLoadFault)
+    assert len(rig.host.pids) == fault.processes
+    for pid in rig.host.pids:
+        os.kill(pid, 0)  # alive (raises ProcessLookupError if not)
+
+
+def _busy_off(rig: Rig, _fault: FaultKind) -> None:
+    assert rig.host.pids == ()
+
+
 def _recorded(attribute: str, expected: list[Any]) -> Callable[[Rig, FaultKind], None]:
     def check(rig: Rig, _fault: FaultKind) -> None:
         assert getattr(rig, attribute) == expected
@@ -614,6 +631,11 @@ CASES: Mapping[str, Case] = {
         {"kind": "beam_stuck_made", "array": "lav", "beam": 7, "at_s": 0.0},
         _recorded("plant_inputs", [{"lav_stuck_made_beam": 7}]),
         _recorded("plant_inputs", [{"lav_stuck_made_beam": 7}, {"lav_stuck_made_beam": 0}]),
+    ),
+    "host_load": Case(
+        {"kind": "host_load", "processes": 2, "duty": 0.5, "at_s": 0.0, "duration_s": 1.0},
+        _busy_on,
+        _busy_off,
     ),
     "plant_inputs": Case(
         {
