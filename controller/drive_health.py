@@ -45,8 +45,9 @@ class FrameArrivals:
     """When a CAN frame arrived, on the controller's clock, from the bus's stamp.
 
     A frame's listener runs in python-can's notifier thread, which a busy host can hold
-    back by tens of milliseconds (seen here beside a busy process: 4 ms median, 21-36 ms
-    at the 90th percentile, 86 ms at worst); a position actual dated by that moment is
+    back by tens of milliseconds (seen on a 2-core host with a busy process and other
+    work beside the run: 4 ms median, 21-36 ms at the 90th percentile, 86 ms at worst,
+    in two runs); a position actual dated by that moment is
     carried too little (0.5 m/s x 20 ms = 10 mm), which reads as slip. The bus interface
     stamps each frame as it takes it (SocketCAN in the kernel, socketcand at its server,
     the rig's hub at its send) on a clock of its own (wall time for SocketCAN), so the
