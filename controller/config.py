@@ -248,6 +248,7 @@ class SingulationConfig(_Frozen):
     c1_speed_m_s: float = Field(default=0.30, ge=0.0)
     c2_speed_m_s: float = Field(default=0.46, ge=0.0)
     use_law_14: bool = True
+    blind_speed: bool = True
     law: SpeedLaw = SpeedLaw.LAG_AWARE
     trigger_mode: TriggerMode = TriggerMode.PREDICTIVE
     trigger_latency_s: float = Field(default=0.0, ge=0.0)

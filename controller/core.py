@@ -53,8 +53,11 @@ from controller.profile import LavColumn, lav_column, object_length_m, reconstru
 from controller.safety import Mode, SafeCause, SafetySupervisor
 from controller.scaling import ChannelStatus
 from controller.singulation import (
+    STANDARD_GRAVITY_M_S2,
     TriggerPlan,
+    arrival_cap_m_s,
     baseline_trigger_due,
+    blind_speed_m_s,
     desired_speed_m_s,
     lag_aware_speed_m_s,
     plan_trigger,
@@ -63,7 +66,7 @@ from controller.singulation import (
 )
 from controller.station import StationReading, decode_image, output_word
 from controller.surface import SurfaceTracker
-from controller.tracking import ObjectQueue
+from controller.tracking import ObjectQueue, TrackedObject
 from controller.velocity import DriftSlipDetector, PaperSlipDetector, SlipEstimate
 
 
@@ -226,6 +229,7 @@ class ControllerCore:
     _surface: SurfaceTracker = field(init=False, repr=False)
     _surface_prev: tuple[float, float] | None = field(default=None, repr=False)
     _cycle_start_s: float | None = field(default=None, repr=False)
+    _cycle_lost: bool = field(default=False, repr=False)
     _last_trigger_s: float | None = field(default=None, repr=False)
     _prev_c1: tuple[float, float] | None = field(default=None, repr=False)
     _lav_columns: list[LavColumn | None] = field(default_factory=list, repr=False)
@@ -684,6 +688,7 @@ class ControllerCore:
         """The runtime sent the set-point at ``at_s``: a new cycle starts."""
         self._last_trigger_s = at_s
         self._cycle_start_s = at_s
+        self._cycle_lost = False
         self.triggers += 1
 
     # -- pieces ---------------------------------------------------------------------
@@ -869,7 +874,7 @@ class ControllerCore:
             )
         target = self._queue.target()
         if target is None:
-            return sing.c1_speed_m_s, None
+            return self._blind_speed_m_s(now=now, events=events), None
         # The offset is against the belt at measurement time: the front now is the
         # present belt position plus the offset.
         front = c1.position_m + target.offset_m
@@ -905,6 +910,18 @@ class ControllerCore:
             )
         else:
             speed = sing.c1_speed_m_s
+        if sing.use_law_14 and sing.blind_speed:
+            speed = min(
+                speed,
+                arrival_cap_m_s(
+                    distance_m=sing.e_d_m - front,
+                    arrival_speed_m_s=self._follower_cap_m_s(target=target),
+                    belt_speed_m_s=c1.velocity_m_s,
+                    tau_s=sing.tau_s,
+                    decel_m_s2=self._decel_m_s2(),
+                    v_min_m_s=sing.v_min_m_s,
+                ),
+            )
         if (
             self._last_trigger_s is not None
             and now - self._last_trigger_s < sing.min_trigger_interval_s
@@ -948,6 +965,77 @@ class ControllerCore:
                 }
             )
         return speed, plan
+
+    def _follower_cap_m_s(self, *, target: TrackedObject) -> float:
+        """The fastest C1 may run when ``target`` reaches E_D: the speed from which the
+        next object can still be slowed to arrive no earlier than a cycle later
+        (:func:`blind_speed_m_s` at the next cycle's start), over its spacing when it is
+        known, else over the LAV's distance to E_D (an object not yet seen may appear
+        there at once).  v_max when nothing limits it.  So a target may arrive late (one
+        cycle off, the next one held) rather than the next one early."""
+        sing = self.config.singulation
+        follower = self._queue.behind(target)
+        distance, delay = sing.e_d_m - self.config.sensors.lav.x_m, self._sighting_delay_s()
+        if follower is not None and not follower.triggered:
+            distance, delay = max(0.0, target.offset_m - follower.offset_m), 0.0
+        cap = blind_speed_m_s(
+            elapsed_s=0.0,
+            cycle_s=sing.cycle_s,
+            sighting_m=distance,
+            tau_s=sing.tau_s,
+            decel_m_s2=self._decel_m_s2(),
+            v_min_m_s=sing.v_min_m_s,
+            v_max_m_s=sing.v_max_m_s,
+            sighting_delay_s=delay,
+        )
+        return sing.v_max_m_s if cap is None else cap
+
+    def _sighting_delay_s(self) -> float:
+        """From an object's front reaching the LAV to law (14) acting on it (s): the
+        LAV's latency, a poll (its onset is seen at the first poll after), and a poll
+        more (the LAV is read after the speed is chosen)."""
+        return self.config.sensors.lav.latency_s + 2.0 * self.config.gateway.poll_period_s
+
+    def _decel_m_s2(self) -> float:
+        """C1's deceleration: its profile deceleration, within the friction limit."""
+        return min(
+            self.config.can.safe_stop_decel_m_s2,
+            self.config.singulation.mu * STANDARD_GRAVITY_M_S2,
+        )
+
+    def _blind_speed_m_s(self, *, now: float, events: list[dict[str, Any]]) -> float:
+        """C1's command while no next object is known (controller/singulation.py,
+        :func:`blind_speed_m_s`): within a cycle, the fastest speed from which an object
+        first seen at the LAV can still be slowed to E_D by the cycle's end; the nominal
+        speed before the first trigger, once the cycle is lost to an unseen object (logged
+        once as ``cycle_lost``), and with law (14) or ``blind_speed`` off."""
+        sing = self.config.singulation
+        if not (sing.use_law_14 and sing.blind_speed) or self._cycle_start_s is None:
+            return sing.c1_speed_m_s
+        speed = blind_speed_m_s(
+            elapsed_s=now - self._cycle_start_s,
+            cycle_s=sing.cycle_s,
+            sighting_m=sing.e_d_m - self.config.sensors.lav.x_m,
+            tau_s=sing.tau_s,
+            decel_m_s2=self._decel_m_s2(),
+            v_min_m_s=sing.v_min_m_s,
+            v_max_m_s=sing.v_max_m_s,
+            sighting_delay_s=self._sighting_delay_s(),
+        )
+        if speed is not None:
+            return speed
+        if not self._cycle_lost:
+            self._cycle_lost = True
+            events.append(
+                {
+                    "event": "cycle_lost",
+                    "at_s": now,
+                    "cycle_started_at_s": self._cycle_start_s,
+                    "cycle_s": sing.cycle_s,
+                    "reason": "no next object seen at the LAV in time to present it at t_c",
+                }
+            )
+        return sing.c1_speed_m_s
 
     def _lav_step(
         self,

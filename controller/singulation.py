@@ -163,6 +163,200 @@ def lag_aware_speed_m_s(
     return min(v_max_m_s, max(v_min_m_s, command))
 
 
+def min_travel_m(
+    *, time_s: float, speed_m_s: float, tau_s: float, decel_m_s2: float, v_min_m_s: float
+) -> float:
+    """The least distance a belt at ``speed`` covers in ``time_s`` (m), commanded to v_min.
+
+    The drive ramps its demand down at ``decel`` (its profile deceleration, below the
+    friction limit) and the belt follows the demand through its first-order lag tau, which
+    adds ``(v - v_min) tau`` once the demand has settled.  Taken as if the ramp and the lag
+    were over within ``time_s`` (a shorter time covers less: the figure is an upper bound
+    of the least travel, the safe side for :func:`blind_speed_m_s`).
+    """
+    excess = max(0.0, speed_m_s - v_min_m_s)
+    return v_min_m_s * time_s + excess * tau_s + excess**2 / (2.0 * decel_m_s2)
+
+
+def max_travel_m(
+    *, time_s: float, speed_m_s: float, tau_s: float, accel_m_s2: float, v_max_m_s: float
+) -> float:
+    """The most distance a belt at ``speed`` covers in ``time_s`` (m), commanded to v_max
+    (the ramp at ``accel`` and the lag tau lose ``(v_max - v)(tau + (v_max - v) / 2a)``
+    against running at v_max throughout; 0 at the least)."""
+    short = max(0.0, v_max_m_s - speed_m_s)
+    return max(0.0, v_max_m_s * time_s - short * tau_s - short**2 / (2.0 * accel_m_s2))
+
+
+def blind_speed_m_s(
+    *,
+    elapsed_s: float,
+    cycle_s: float,
+    sighting_m: float,
+    tau_s: float,
+    decel_m_s2: float,
+    v_min_m_s: float,
+    v_max_m_s: float,
+    sighting_delay_s: float = 0.0,
+) -> float | None:
+    """C1's speed while no next object is known: the fastest from which an object first
+    seen now, ``sighting_m`` upstream of E_D (the LAV's distance to E_D), can still be
+    slowed to reach E_D no earlier than the cycle's end (m/s, in [v_min, v_max]).
+    ``sighting_delay_s``: from the object's front reaching the sighting point to the law
+    acting on it (the LAV's latency, a poll of quantization, a poll of processing): the
+    belt runs on at its speed meanwhile, which adds that time to the lag's.
+
+    Running faster shortens the wait for an object farther upstream; running slower
+    than this wastes the time an unseen object could have gained.  From speed v the
+    belt covers at least :func:`min_travel_m` in the time left T; the bound is the v at
+    which that equals ``sighting_m``: with x = v - v_min, ``x^2 / 2a + x tau = D - v_min T``.
+    None when even a belt at v_max could no longer bring an object seen now to E_D by the
+    cycle's end (the cycle is lost to an object not yet seen).
+    """
+    time_left_s = cycle_s - elapsed_s
+    if time_left_s <= 0.0 or v_max_m_s * time_left_s < sighting_m:
+        return None
+    slack = sighting_m - v_min_m_s * time_left_s
+    if slack <= 0.0:
+        return v_min_m_s
+    a_tau = decel_m_s2 * (tau_s + sighting_delay_s)
+    excess = -a_tau + math.sqrt(a_tau * a_tau + 2.0 * decel_m_s2 * slack)
+    return min(v_max_m_s, v_min_m_s + excess)
+
+
+def arrival_cap_m_s(
+    *,
+    distance_m: float,
+    arrival_speed_m_s: float,
+    belt_speed_m_s: float,
+    tau_s: float,
+    decel_m_s2: float,
+    v_min_m_s: float,
+) -> float:
+    """The fastest command now that leaves the belt, when it has covered ``distance_m``,
+    no more able to run on than a belt at ``arrival_speed`` would be (m/s).
+
+    Commanded to v_min, a belt at speed b whose drive demand is u still covers
+    ``v_min T + (b - v_min) tau + (u - v_min)^2 / 2a`` (the lag's tail and the ramp's);
+    the part above v_min shrinks by what the belt covers above v_min meanwhile.  So the
+    demand may be as high as keeps ``(u - v_min)^2 / 2a + (b - v_min) tau`` within that
+    share of ``distance_m`` plus the same part for a belt at the arrival speed.
+    Re-evaluated every poll as C1's cap, it brings the belt down as the distance runs out.
+    """
+    excess_c = max(0.0, arrival_speed_m_s - v_min_m_s)
+    # Of the distance, v_min's share (v_min times the time it takes at the belt's speed)
+    # does not wear the run-on down.
+    above = max(0.0, distance_m) * max(0.0, 1.0 - v_min_m_s / max(belt_speed_m_s, 1e-9))
+    budget = (
+        above
+        + excess_c * tau_s
+        + excess_c**2 / (2.0 * decel_m_s2)
+        - max(0.0, belt_speed_m_s - v_min_m_s) * tau_s
+    )
+    if budget <= 0.0:
+        return v_min_m_s
+    return v_min_m_s + math.sqrt(2.0 * decel_m_s2 * budget)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ObservableEnvelope:
+    """The spacings this sensor geometry lets the controller hold t_c for.
+
+    Attributes:
+        d_min_m: the least front-to-front spacing (m): an object already seen at the
+            cycle's start, with the belt at ``start_speed``, must be slowed to arrive no
+            earlier than t_c.
+        d_max_m: the largest (m): an object farther than the sighting distance is seen
+            only when it reaches the LAV, and with the belt under :func:`blind_speed_m_s`
+            it must get there while an object seen then can still make t_c.
+        sighting_deadline_s: after the cycle's start, the last instant an object first
+            seen at the LAV can still be presented at t_c (s).
+    """
+
+    d_min_m: float
+    d_max_m: float
+    sighting_deadline_s: float
+
+    def admits(self, spacing_m: float) -> bool:
+        """True when ``d_min <= spacing <= d_max``."""
+        return self.d_min_m <= spacing_m <= self.d_max_m
+
+
+def observable_envelope(
+    *,
+    cycle_s: float,
+    sighting_m: float,
+    tau_s: float,
+    accel_m_s2: float,
+    decel_m_s2: float,
+    v_min_m_s: float,
+    v_max_m_s: float,
+    start_speed_m_s: float,
+    sighting_delay_s: float = 0.0,
+    step_s: float = 0.001,
+) -> ObservableEnvelope:
+    """The envelope of spacings the controller can hold t_c for with this geometry.
+
+    Simulates the belt from the cycle's start at ``start_speed`` under
+    :func:`blind_speed_m_s` (the demand ramped at ``accel``/``decel``, the belt through
+    its lag tau) until the sighting deadline: d_max is the sighting distance plus the
+    travel by then.  d_min is the least travel in t_c from ``start_speed`` (an object
+    closer than that arrives early whatever the belt does).  For the worst case take
+    ``start_speed`` = v_min for d_max and v_max for d_min (the speed the last cycle left).
+
+    Raises:
+        ControllerError: non-positive cycle, distance, lag or ramps, or v_max <= v_min.
+    """
+    if cycle_s <= 0.0 or sighting_m <= 0.0 or tau_s <= 0.0 or step_s <= 0.0:
+        raise ControllerError("cycle, sighting distance, tau and step must be > 0")
+    if accel_m_s2 <= 0.0 or decel_m_s2 <= 0.0 or v_max_m_s <= v_min_m_s:
+        raise ControllerError("ramps must be > 0 and v_max must exceed v_min")
+    demand = speed = start_speed_m_s
+    travel = 0.0
+    deadline = 0.0
+    steps = int(cycle_s / step_s)
+    for k in range(steps):
+        t = k * step_s
+        # still in time for an object seen now, from the belt's present speed?
+        if (
+            max_travel_m(
+                time_s=cycle_s - t,
+                speed_m_s=speed,
+                tau_s=tau_s,
+                accel_m_s2=accel_m_s2,
+                v_max_m_s=v_max_m_s,
+            )
+            < sighting_m
+        ):
+            break
+        deadline = t
+        command = blind_speed_m_s(
+            elapsed_s=t,
+            cycle_s=cycle_s,
+            sighting_m=sighting_m,
+            tau_s=tau_s,
+            decel_m_s2=decel_m_s2,
+            v_min_m_s=v_min_m_s,
+            v_max_m_s=v_max_m_s,
+            sighting_delay_s=sighting_delay_s,
+        )
+        target = v_max_m_s if command is None else command
+        ramp = accel_m_s2 if target > demand else decel_m_s2
+        demand += max(-ramp * step_s, min(ramp * step_s, target - demand))
+        speed += (demand - speed) * step_s / tau_s
+        travel += speed * step_s
+    d_min = min_travel_m(
+        time_s=cycle_s,
+        speed_m_s=start_speed_m_s,
+        tau_s=tau_s,
+        decel_m_s2=decel_m_s2,
+        v_min_m_s=v_min_m_s,
+    )
+    return ObservableEnvelope(
+        d_min_m=d_min, d_max_m=sighting_m + travel, sighting_deadline_s=deadline
+    )
+
+
 @dataclass(kw_only=True)
 class FrontEdgeEstimator:
     """The front edge of one object as ``belt position + offset``.

@@ -23,6 +23,7 @@ with the measurements, and the true present belt position for predictions.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -231,6 +232,13 @@ class ObjectQueue:
         for obj in self.objects:
             if not obj.triggered:
                 return obj
+        return None
+
+    def behind(self, obj: TrackedObject) -> TrackedObject | None:
+        """The object just upstream of ``obj`` (the next one after it), if known."""
+        for ahead, other in itertools.pairwise(self.objects):
+            if ahead is obj:
+                return other
         return None
 
     def ahead_of(self, obj: TrackedObject) -> TrackedObject | None:

@@ -12,7 +12,9 @@ from hypothesis import strategies as st
 from controller.errors import ControllerError
 from controller.singulation import (
     FrontEdgeEstimator,
+    arrival_cap_m_s,
     baseline_trigger_due,
+    blind_speed_m_s,
     desired_speed_m_s,
     lag_aware_speed_m_s,
     max_sample_period_s,
@@ -204,3 +206,99 @@ def test_lag_aware_law_is_14_without_lag() -> None:
         )
         == 0.05
     )
+
+
+# ---------------------------------------------------------------- the blind phase
+
+RAMP_M_S2 = 4.0  # the drives' profile deceleration (plant.yaml), below mu g
+
+
+def _slow_down_travel_m(*, speed_m_s: float, target_m_s: float, time_s: float) -> float:
+    """The test's own integrator: a drive demand ramped at RAMP_M_S2 from ``speed`` down
+    to ``target``, the belt through its 0.25 s lag, for ``time_s`` (1 ms steps)."""
+    demand = belt = speed_m_s
+    travel = 0.0
+    for _ in range(round(time_s / 0.001)):
+        demand = max(target_m_s, demand - RAMP_M_S2 * 0.001)
+        belt += (demand - belt) * 0.001 / 0.25
+        travel += belt * 0.001
+    return travel
+
+
+@pytest.mark.parametrize(("cycle_s", "elapsed_s"), [(1.0, 0.0), (1.2, 0.3), (1.5, 0.7)])
+def test_blind_speed_lets_an_object_seen_now_be_slowed_in_time(
+    cycle_s: float, elapsed_s: float
+) -> None:
+    sighting = 0.4  # the LAV 0.4 m upstream of E_D
+    speed = blind_speed_m_s(
+        elapsed_s=elapsed_s,
+        cycle_s=cycle_s,
+        sighting_m=sighting,
+        tau_s=0.25,
+        decel_m_s2=RAMP_M_S2,
+        v_min_m_s=0.05,
+        v_max_m_s=2.0,
+    )
+    assert speed is not None
+    assert 0.05 < speed <= 2.0
+    # an object seen now, the belt at that speed and commanded to v_min, does not get to
+    # E_D before the cycle's end ...
+    assert _slow_down_travel_m(speed_m_s=speed, target_m_s=0.05, time_s=cycle_s - elapsed_s) <= (
+        sighting + 1e-3
+    )
+    # ... and 20 % faster it would (the bound is not needlessly slow)
+    assert (
+        _slow_down_travel_m(speed_m_s=1.2 * speed, target_m_s=0.05, time_s=cycle_s - elapsed_s)
+        > sighting
+    )
+
+
+def test_blind_speed_gives_up_when_no_speed_makes_the_cycle() -> None:
+    kwargs = {"sighting_m": 0.4, "tau_s": 0.25, "decel_m_s2": RAMP_M_S2}
+    speeds = {"v_min_m_s": 0.05, "v_max_m_s": 2.0}
+    # 0.15 s left: even at 2 m/s an object 0.4 m away needs 0.2 s
+    assert blind_speed_m_s(elapsed_s=0.85, cycle_s=1.0, **kwargs, **speeds) is None
+    assert blind_speed_m_s(elapsed_s=1.1, cycle_s=1.0, **kwargs, **speeds) is None
+    # so long a cycle that even at v_min an object seen now arrives too early
+    assert blind_speed_m_s(elapsed_s=0.0, cycle_s=10.0, **kwargs, **speeds) == 0.05
+
+
+@pytest.mark.parametrize(
+    ("distance_m", "arrival_m_s", "start_m_s"), [(0.3, 0.5, 0.9), (0.5, 1.0, 1.4), (0.1, 0.2, 0.35)]
+)
+def test_arrival_cap_leaves_no_more_run_on_than_the_arrival_speed(
+    distance_m: float, arrival_m_s: float, start_m_s: float
+) -> None:
+    def cap(belt_m_s: float, left_m: float) -> float:
+        return arrival_cap_m_s(
+            distance_m=left_m,
+            arrival_speed_m_s=arrival_m_s,
+            belt_speed_m_s=belt_m_s,
+            tau_s=0.25,
+            decel_m_s2=RAMP_M_S2,
+            v_min_m_s=0.05,
+        )
+
+    # at the end of the distance, a belt at the arrival speed may run at it
+    assert cap(arrival_m_s, 0.0) == pytest.approx(arrival_m_s)
+    # the start is one the cap allows (a belt already faster than that cannot be helped)
+    assert cap(start_m_s, distance_m) >= start_m_s
+    # the test's own closed loop: the cap is the command, re-evaluated every 1 ms (the
+    # controller: every poll); the demand ramps towards it, the belt follows its lag
+    demand = belt = start_m_s
+    travel = 0.0
+    while travel < distance_m:
+        command = min(start_m_s, cap(belt, distance_m - travel))
+        step = RAMP_M_S2 * 0.001
+        demand += max(-step, min(step, command - demand))
+        belt += (demand - belt) * 0.001 / 0.25
+        travel += belt * 0.001
+    # what the belt can still cover, commanded to v_min over a cycle, is no more than
+    # from the arrival speed itself: the next object's budget (blind_speed_m_s) holds
+    after = 0.0
+    for _ in range(1200):  # a 1.2 s cycle
+        demand = max(0.05, demand - RAMP_M_S2 * 0.001)
+        belt += (demand - belt) * 0.001 / 0.25
+        after += belt * 0.001
+    budget = _slow_down_travel_m(speed_m_s=arrival_m_s, target_m_s=0.05, time_s=1.2)
+    assert after <= budget + 0.005  # a 1 ms step's travel and rounding of the model
