@@ -13,7 +13,9 @@ names the file, the line (from the YAML parser's node marks) and the dotted fiel
 
 from __future__ import annotations
 
+import difflib
 import enum
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Self
 
@@ -435,6 +437,27 @@ def yaml_with_lines(text: str) -> tuple[Any, dict[tuple[str | int, ...], int]]:
     return data, lines
 
 
+def extra_key_hint(model: type[BaseModel], error: Mapping[str, Any]) -> str:
+    """For pydantic's ``extra_forbidden`` error: ``" (did you mean 'poll_period_s'?)"``,
+    the closest field names of the section that holds the unknown key ("" for other
+    errors, or when none is close). The config's sections are plain nested models, so
+    the section is found by field name alone; the rig has a fuller walk of its own in
+    common/field_hints.py (the controller imports nothing of the project)."""
+    loc = tuple(error.get("loc", ()))
+    if error.get("type") != "extra_forbidden" or not loc or not isinstance(loc[-1], str):
+        return ""
+    section: Any = model
+    for part in loc[:-1]:
+        field = section.model_fields.get(part) if isinstance(part, str) else None
+        if field is None or not (
+            isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)
+        ):
+            return ""
+        section = field.annotation
+    close = difflib.get_close_matches(loc[-1], list(section.model_fields), n=3)
+    return " (did you mean " + " or ".join(map(repr, close)) + "?)" if close else ""
+
+
 def parse_config(text: str, *, source: str) -> ControllerConfig:
     """Parse and validate YAML text; ``source`` names it in errors.
 
@@ -457,7 +480,8 @@ def parse_config(text: str, *, source: str) -> ControllerConfig:
         for error in exc.errors():
             loc = tuple(error["loc"])
             field = ".".join(str(part) for part in loc) or "(top level)"
-            problems.append(f"{source}:{line_of(lines, loc)}: {field}: {error['msg']}")
+            hint = extra_key_hint(ControllerConfig, error)
+            problems.append(f"{source}:{line_of(lines, loc)}: {field}: {error['msg']}{hint}")
         raise ConfigError("\n".join(problems)) from exc
 
 

@@ -18,6 +18,7 @@ import os
 import signal
 import sys
 from collections.abc import Sequence
+from importlib.metadata import PackageNotFoundError, version
 from types import FrameType
 
 from controller.clock import Clock, make_clock
@@ -29,12 +30,21 @@ from controller.modbus_io import GatewayClient
 from controller.runtime import ControllerRuntime
 
 
+def _version() -> str:
+    """The installed distribution's version ("unknown" in a tree never installed)."""
+    try:
+        return version("conveyor-hil")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
     parser = argparse.ArgumentParser(
         prog="singulator-controller",
         description="Production controller: line-array sensing, slip detection, singulation.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     parser.add_argument("--config", required=True, help="controller YAML config")
     parser.add_argument(
         "--check-config", action="store_true", help="validate the config, print a summary and exit"

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/controller.schema.json
 # The real plant: BL20-PG-EN station at its factory address, drives on can0.
 # Only gateway.host/port and can.interface/channel/bitrate may differ from the rig's
 # variant (the rig derives it with controller.config.with_endpoints).

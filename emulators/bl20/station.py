@@ -22,6 +22,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from common.errors import RigError
+from common.field_hints import extra_key_hint
 from common.signals import SIGNALS
 from emulators.bl20.bl20_4ai import CHANNEL_COUNT as AI_CHANNELS
 from emulators.bl20.bl20_4ai import AiFormat, AiRange
@@ -170,7 +171,7 @@ def parse_station(data: object, *, source: str) -> StationSpec:
 
 def _describe(*, source: str, data: Mapping[str, Any], error: Mapping[str, Any]) -> str:
     loc = tuple(error["loc"])
-    message = str(error["msg"])
+    message = str(error["msg"]) + extra_key_hint(StationSpec, error)
     if len(loc) >= 2 and loc[0] == "slots" and isinstance(loc[1], int):
         raw_slots = data.get("slots")
         slot_label = f"slots[{loc[1]}]"

@@ -2,6 +2,7 @@
 
 For trying a PLC, a SCADA client or the controller against the emulator without the plant:
 
+    hilrig gateway --port 5020                  (the default station)
     hilrig gateway --station emulators/bl20/stations/default.yaml --port 5020
     hilrig gateway --station default.yaml --port 5020 --set lah1_leading_mA=12.5
     hilrig gateway --station default.yaml --port 5020 --script demo.yaml
@@ -32,7 +33,7 @@ from emulators.bl20.bl20_4do import DoChange
 from emulators.bl20.gateway import Bl20Gateway
 from emulators.bl20.modbus_faults import ProtocolFaults
 from emulators.bl20.modbus_server import Bl20ModbusServer, ModbusServerError
-from emulators.bl20.station import PLANT_SIGNALS, load_station
+from emulators.bl20.station import DEFAULT_STATION_PATH, PLANT_SIGNALS, load_station
 from rig.faults.kinds import REGISTRY, Fault, kinds_in
 from rig.faults.scheduler import FaultLogEntry, FaultScheduler
 from rig.faults.targets import GROUP_TARGETS, FaultTargets, Group
@@ -429,7 +430,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description=sys.modules[__name__].__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--station", required=True, help="station YAML file")
+    parser.add_argument(
+        "--station",
+        default=str(DEFAULT_STATION_PATH),
+        help="station YAML file (default: the default station, emulators/bl20/stations/"
+        "default.yaml)",
+    )
     parser.add_argument("--port", type=int, required=True, help="TCP port; 0 picks a free one")
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     parser.add_argument(

@@ -4,7 +4,6 @@ print a summary and write a plot and the trace (CSV)."""
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +13,7 @@ from common.errors import RigError
 from rig.evaluate.metrics import runs
 from rig.plant.setups import SETUPS, example2
 from rig.plant.simulate import simulate, write_csv
+from rig.run.progress import Progress
 
 
 def register(subparsers: Any) -> None:
@@ -37,14 +37,8 @@ def register(subparsers: Any) -> None:
         default=Path("out") / "plant",
         help="folder for the plot and the trace (default out/plant)",
     )
+    sim.add_argument("--no-progress", action="store_true", help="no progress display")
     sim.set_defaults(func=run_simulate)
-
-
-def _progress(now_s: float, stop_s: float) -> None:
-    width = 30
-    done = int(width * now_s / stop_s)
-    sys.stderr.write(f"\r  [{'#' * done}{'.' * (width - done)}] {now_s:5.2f} / {stop_s:.2f} s")
-    sys.stderr.flush()
 
 
 def run_simulate(args: argparse.Namespace) -> int:
@@ -55,9 +49,13 @@ def run_simulate(args: argparse.Namespace) -> int:
     else:
         setup = SETUPS[args.setup]()
     print(f"{setup.description}")
-    data = simulate(setup, progress=_progress if sys.stderr.isatty() else None)
-    if sys.stderr.isatty():
-        sys.stderr.write("\n")
+    # the same display as `hilrig run`: in place on a terminal, a line every 2 s otherwise
+    show = Progress(duration_s=setup.stop_time_s, enabled=not args.no_progress)
+    data = simulate(
+        setup,
+        progress=lambda now_s, _stop_s: show.show(plant_time_s=now_s, phase="simulating"),
+    )
+    show.end()
     args.out.mkdir(parents=True, exist_ok=True)
     names = data.dtype.names or ()
     csv_path = write_csv(args.out / f"{setup.name}.csv", data)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import sys
 from pathlib import Path
 from typing import Any
@@ -28,8 +29,47 @@ def _add_time(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    """What `run` and `fat` share: time, seed, dry run, progress."""
+    _add_time(parser)
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the random seed of every run (faults' noise and loss draws) instead of each "
+        "scenario's `seed`",
+    )
+    parser.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="compile every run and list it (name, time, seed, duration); run nothing",
+    )
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress display (it is in place on a terminal, a line every 2 s otherwise)",
+    )
+
+
+FAT_DESCRIPTION = """\
+Run a suite: every scenario file (*.yaml, not _*.yaml) under SUITE, searched
+recursively. Every file is compiled before the first run, so that the errors of all
+of them show at once (exit 2). Each run's files go to OUT/<scenario name>/; the suite
+adds OUT/junit.xml and a summary OUT/report.html.
+
+exit codes: 0 every run passed, 1 a run failed, 2 usage or a file that does not
+validate (nothing ran), 3 the rig itself broke, 130 interrupted."""
+
+
 def register(subparsers: Any) -> None:
-    run = subparsers.add_parser("run", help="run one scenario closed loop")
+    run = subparsers.add_parser(
+        "run",
+        help="run one scenario closed loop",
+        description="Run one scenario file closed loop (each of its variants in turn).",
+        epilog="exit codes: 0 passed, 1 failed, 2 usage or validation, 3 the rig broke, "
+        "130 interrupted",
+    )
     run.add_argument("scenario", type=Path, help="scenario YAML (docs/scenarios.md)")
     run.add_argument(
         "--out",
@@ -37,22 +77,76 @@ def register(subparsers: Any) -> None:
         default=None,
         help="folder for the run's files (default out/runs/<scenario name>)",
     )
-    run.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _add_time(run)
+    run.add_argument(
+        "-k",
+        dest="pattern",
+        metavar="PATTERN",
+        default=None,
+        help="only the variants whose name contains PATTERN (or matches it as a glob)",
+    )
+    _add_run_options(run)
     run.set_defaults(func=run_one)
-    fat = subparsers.add_parser("fat", help="run every scenario of a suite (folder)")
-    fat.add_argument("suite", type=Path)
-    fat.add_argument("--out", type=Path, required=True)
-    fat.add_argument("--no-progress", action="store_true")
-    _add_time(fat)
+    fat = subparsers.add_parser(
+        "fat",
+        help="run every scenario of a suite (folder)",
+        description=FAT_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    fat.add_argument("suite", type=Path, metavar="SUITE", help="folder of scenario files")
+    fat.add_argument(
+        "--out", type=Path, required=True, metavar="OUT", help="folder for the suite's files"
+    )
+    fat.add_argument(
+        "-k",
+        dest="pattern",
+        metavar="PATTERN",
+        default=None,
+        help="only the scenarios whose name contains PATTERN, or matches it as a glob "
+        "(e.g. -k modbus, -k 'drive_*'); the others are compiled, not run",
+    )
+    _add_run_options(fat)
     fat.set_defaults(func=run_suite)
     report = subparsers.add_parser("report", help="rebuild report.html from recorded files")
     report.add_argument("folder", type=Path, help="a run folder or a suite folder")
     report.set_defaults(func=rebuild_report)
 
 
+def select(plans: list[RunPlan], pattern: str | None, *, source: Path) -> list[RunPlan]:
+    """The plans whose name contains ``pattern`` or matches it as a shell glob (all
+    when None). Raises RigError when none does, naming those there are."""
+    if pattern is None:
+        return plans
+    chosen = [p for p in plans if pattern in p.name or fnmatch.fnmatchcase(p.name, pattern)]
+    if not chosen:
+        names = ", ".join(p.name for p in plans)
+        raise RigError(f"{source}: no scenario matches -k {pattern!r} (there are: {names})")
+    return chosen
+
+
+def prepared(plans: list[RunPlan], args: argparse.Namespace) -> list[RunPlan]:
+    """The command line's choices applied: -k, then --time and --seed."""
+    source: Path = args.suite if hasattr(args, "suite") else args.scenario
+    return [
+        p.with_time(args.time).with_seed(args.seed)
+        for p in select(plans, args.pattern, source=source)
+    ]
+
+
+def list_plans(plans: list[RunPlan]) -> int:
+    """--dry-run: one line per run that would go."""
+    for plan in plans:
+        print(
+            f"{plan.name}: {plan.time.value} time, seed {plan.scenario.seed}, "
+            f"{plan.scenario.duration_s:g} s ({plan.scenario_path})"
+        )
+    print(f"{len(plans)} run(s) compiled; nothing run (--dry-run)")
+    return 0
+
+
 def run_one(args: argparse.Namespace) -> int:
-    plans = [p.with_time(args.time) for p in load_plans(args.scenario)]
+    plans = prepared(load_plans(args.scenario), args)
+    if args.dry_run:
+        return list_plans(plans)
     failed = 0
     for plan in plans:
         # one run: --out is its folder; variants: one sub-folder each
@@ -83,7 +177,9 @@ def scenario_files(suite: Path) -> list[Path]:
 
 
 def run_suite(args: argparse.Namespace) -> int:
-    plans = [p.with_time(args.time) for p in compile_suite(args.suite)]
+    plans = prepared(compile_suite(args.suite), args)
+    if args.dry_run:
+        return list_plans(plans)
     args.out.mkdir(parents=True, exist_ok=True)
     summaries: list[RunSummary] = []
     for i, plan in enumerate(plans, start=1):

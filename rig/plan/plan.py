@@ -21,6 +21,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from common.field_hints import extra_key_hint
 from common.signals import BY_NAME
 from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, load_config
 from emulators.bl20.station import DEFAULT_STATION_PATH, AiSlotSpec, StationSpec, load_station
@@ -92,6 +93,13 @@ class RunPlan:
         if mode is None or mode is self.scenario.time:
             return self
         return dataclasses.replace(self, scenario=self.scenario.model_copy(update={"time": mode}))
+
+    def with_seed(self, seed: int | None) -> RunPlan:
+        """The same plan with another random seed (None: as it is): the command line's
+        ``--seed``. Nothing compiled depends on the seed; the run's faults draw from it."""
+        if seed is None or seed == self.scenario.seed:
+            return self
+        return dataclasses.replace(self, scenario=self.scenario.model_copy(update={"seed": seed}))
 
     @property
     def faults(self) -> tuple[Fault, ...]:
@@ -264,7 +272,8 @@ def controller_config(
         problems = []
         for error in exc.errors():
             loc = ("controller", *error_path(data, tuple(error["loc"])))
-            problems.append(f"{source}:{line_of(lines, loc)}: {dotted(loc)}: {error['msg']}")
+            hint = extra_key_hint(ControllerConfig, error)
+            problems.append(f"{source}:{line_of(lines, loc)}: {dotted(loc)}: {error['msg']}{hint}")
         raise YamlValidationError("\n".join(problems)) from exc
 
 

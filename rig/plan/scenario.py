@@ -309,3 +309,26 @@ def deep_merge(base: dict[str, Any], override: Mapping[str, Any]) -> dict[str, A
         else:
             out[key] = value
     return out
+
+
+def scenario_file_schema() -> dict[str, Any]:
+    """The JSON Schema of a scenario file: :class:`Scenario`'s, plus the ``variants``
+    list :func:`load_scenario_sources` reads. A variant is merged into the file's fields,
+    so it holds any of them in part: the schema checks its top-level keys and its name,
+    the merged result is validated when the file is compiled."""
+    schema = Scenario.model_json_schema()
+    fields = sorted(set(Scenario.model_fields) - {"name"})
+    schema["properties"]["variants"] = {
+        "title": "Variants",
+        "description": "one run per entry: the file's fields with the entry's merged in "
+        "(mappings recursively, lists replaced), named <name>_<entry's name>",
+        "type": "array",
+        "minItems": 1,
+        "items": {
+            "type": "object",
+            "required": ["name"],
+            "properties": {"name": {"type": "string", "pattern": r"^[A-Za-z0-9_.-]+$"}},
+            "propertyNames": {"enum": ["name", *fields]},
+        },
+    }
+    return schema

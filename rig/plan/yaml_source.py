@@ -1,5 +1,6 @@
 """YAML files validated by pydantic, with errors that name the file, the line and the
-field: ``scenario.yaml:14: plant.objects[2].mu_k: Input should be ...``.
+field: ``scenario.yaml:14: plant.objects[2].mu_k: Input should be ...``, and an
+unknown key the names it is closest to (``duraton_s: ... (did you mean 'duration_s'?)``).
 
 The line of each key and list item is taken from the YAML parser's node marks, so an
 error points at the line a person would edit.
@@ -14,6 +15,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from common.errors import RigError
+from common.field_hints import extra_key_hint
 from controller.config import line_of, yaml_with_lines
 
 __all__ = ["Loc", "YamlValidationError", "dotted", "error_path", "line_of", "load_yaml", "validate"]
@@ -57,7 +59,8 @@ def validate(model: type[ModelT], data: Any, *, source: Path, lines: dict[Loc, i
         problems = []
         for error in exc.errors():
             loc = error_path(data, tuple(error["loc"]))
-            problems.append(f"{source}:{line_of(lines, loc)}: {dotted(loc)}: {error['msg']}")
+            hint = extra_key_hint(model, error)
+            problems.append(f"{source}:{line_of(lines, loc)}: {dotted(loc)}: {error['msg']}{hint}")
         raise YamlValidationError("\n".join(problems)) from exc
 
 

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Gaussian noise on every analog channel, 0.05 mA rms on the LAHs (0.3 % of the 16 mA
 # span, the module's basic error) and 0.03 V rms on the LAV: no false slip alarm, and
 # singulation carries on.

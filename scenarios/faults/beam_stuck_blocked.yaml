@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # LAH1's beam 40 stuck blocked (a dirty lens): with nothing in view the array reports
 # a one-beam object that never moves. Documented degradation: the trailing output is
 # stuck at beam 40 while an object passes over it; the leading edge, which the trigger

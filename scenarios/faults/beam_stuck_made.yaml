@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # LAH1's beam 70 always reads made (clear), inside the silhouette of every broiler that
 # passes it. The array's last- and first-beam-blocked outputs skip a made beam only when
 # an edge lies on it: that edge reads one pitch (5 mm) behind for the time it takes to

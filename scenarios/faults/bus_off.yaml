@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # The whole CAN bus off for 1 s: no frame reaches anyone (the drives keep the last
 # target they got). Every drive's data age past the limit: drive-data-stale, then
 # heartbeat-loss. When the bus is back, the conveyors get their 0 and ramp down, an echo

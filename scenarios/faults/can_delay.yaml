@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Every TPDO of the three drives (statusword, velocity and position actuals) reaches the
 # controller 300 ms late for 1.5 s: a bus that delivers frames at their usual pace, but
 # old. The onset shows as a 300 ms gap in arrivals; after it the gaps are normal again,

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # 5 % of all CAN frames lost at random for the whole run. Singulation must still meet
 # its bounds: the controller's PDOs repeat every poll and the drives' TPDOs every 10 ms,
 # so a lost frame costs at most one period; a trigger the drum does not acknowledge

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # The C1 drive node goes silent for 1.5 s (its transceiver stops sending: no TPDO, no
 # heartbeat, no EMCY reach the bus; it still hears the controller). Its data age past
 # the limit first (drive-data-stale), then its heartbeat is missed (heartbeat-loss).

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # The C1 drive's velocity actual (0x606C) stops updating for 2 s while the belt goes on
 # moving (its position actual 0x6064 still does): law (14) changes C1's speed as the
 # broilers approach E_D, so the frozen value soon disagrees with the position's rate and

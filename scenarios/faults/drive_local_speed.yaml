@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # The C1 drive runs at 0.8 m/s for 1.5 s whatever it is told (a drive switched to local
 # mode: an operator's jog), while the controller commands about 0.3 m/s. The velocity
 # actual leaves the tracking band at once; after drives.tracking_fault_s out of band it

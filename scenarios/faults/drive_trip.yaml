@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # The C1 drive trips on overcurrent: EMCY 0x2310, FAULT state until reset. The
 # controller must see it (EMCY or statusword) and reach the safe state at once.
 name: drive_trip

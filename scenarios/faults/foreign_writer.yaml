@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Issue "Every fault with its safe reaction": a second master connects to a station that
 # lets every connection write (factory connection mode 0), writes 0x1130 = 1 and so
 # takes the write permission, and writes 0 to the output word every 100 ms for 2 s.

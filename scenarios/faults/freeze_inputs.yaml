@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # The gateway keeps answering with the input image it had at 1.2 s (freeze_inputs),
 # while the first broiler rides C1 under LAH1. The image of a riding edge changes at
 # every poll (the 20 Hz filter is still settling between beam crossings), so a word-for-

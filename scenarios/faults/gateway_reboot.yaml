@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # The gateway reboots: every connection reset, new ones refused for 2 s, outputs at 0.
 # The controller must reach the safe state after its configured number of lost polls,
 # and recover by itself once the gateway is back.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # The C2 drive stops its heartbeat (a drive whose CANopen stack hangs). The controller's
 # heartbeat consumer must notice within its timeout and go to the safe state.
 name: heartbeat_loss

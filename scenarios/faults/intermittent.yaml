@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # A loose contact on LAH1's leading-edge loop: it opens for 20 ms on average (exponential),
 # every 0.3 s on average, from 1.0 s for 3 s. An opening reads as a wire break (or under
 # range) for at most a poll or two, rarely two polls in a row; three such episodes

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Every Modbus reply 50 ms late for 1.5 s, past the controller's 30 ms request timeout:
 # each poll times out, the controller counts them as lost and reaches the safe state;
 # it recovers once the replies are on time again.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Example 3's line while the gateway loses one reply in ten (modbus_drop 0.1, seeded) from
 # 2 s to 9 s. A lost reply is a request timeout (gateway.request_timeout_s, 30 ms): that
 # poll has no image, the next one reads again; fewer than loss_polls_to_safe_state (5)

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Every Modbus request answered with exception 04 (server device failure) for 1.5 s:
 # no input image and no output write is taken. The controller counts the polls without
 # an image and reaches the safe state after gateway.loss_polls_to_safe_state (5); the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Example 3's line with every gateway connection reset (TCP RST) once at 2.9 s, while the
 # third broiler rides LAH1. The controller loses that poll, reconnects (the back-off's
 # first step, gateway.reconnect_initial_s 0.1 s) and reads again: fewer than

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # +1 mA on LAH1's leading-edge loop (in range: 7.5 beams, 37.5 mm: the trigger would
 # fire 37 mm early). Electrically invisible; the controller compares the leading edge of
 # an object riding C1 with where the LAV put the same object's front at LAH1's height

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # A plant input set by a fault for a while and put back at its end: the second broiler
 # walks backwards (0.1 m/s against the belt) for 1 s from t = 1 s, set through the plant's
 # input obj2_walk_speed_m_s. Its motion relative to the belt is real and is not slip:

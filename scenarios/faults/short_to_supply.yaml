@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # LAH1's leading-edge line shorted to the 24 V supply: the 4-20 mA loop carries 24 mA,
 # over range (NAMUR NE 43). The 16-bit value saturates at 0x7FFF (20 mA), so the
 # controller sees it through the module's own diagnostics (the group diagnostics and

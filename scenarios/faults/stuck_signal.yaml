@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # LAH1's leading-edge loop holds the value it had at 1.35 s while the first broiler rides
 # on (stuck_signal without a value). Electrically in range; the edge stops moving while
 # the belt moves and the object does not slip (its trailing edge moves with the belt):

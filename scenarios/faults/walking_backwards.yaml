@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # A broiler walks backwards on the belt (0.1 m/s against the belt's travel, for 1 s)
 # while two others ride still. Its motion relative to the belt is real and is not slip:
 # the alarm must not fire for the others; its own motion must be tracked, which the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # A wire break on LAH1's leading-edge channel (slot 1 ch0, 4-20 mA): the loop current
 # drops to 0 mA, below the module's 3 mA wire-break limit. The controller must raise
 # the sensor fault (do1) and go to the safe state within two polls.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Example 1 of Lee & Foong (Fig. 3/4): a right triangle on C1, the conveyor stepping
 # 0.3 -> 1.2 m/s after 40 samples of 40 ms through its first-order lag (tau 0.25 s).
 # The step's initial acceleration, 0.9 / 0.25 = 3.6 m/s2, exceeds mu_s g = 2.45 m/s2:

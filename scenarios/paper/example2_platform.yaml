@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Example 2 of Lee & Foong (Fig. 5-8, Table V): a broiler on a spring-mounted platform
 # released from x0. (10a): x0 = 0.105 m gives 15.0 m/s2 (1.5 g) and the broiler held;
 # x0 = 0.145 m gives 20.7 m/s2 (2.1 g) and it slipped: its friction limit lies between.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Example 3 of Lee & Foong (Fig. 12/13): five broilers at the paper's spacings, one
 # presented per cycle t_c = 1 s, C1 held within 0.05..2 m/s (the controller's
 # singulation.v_min_m_s / v_max_m_s in plant.yaml).

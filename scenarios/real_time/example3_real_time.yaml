@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Example 3 (scenarios/paper/example3_singulation.yaml, same plant) in real time: the
 # guard of the real-time path in CI. Its verdicts are about the path (every broiler
 # presented, no false alarm, the controller keeping its poll period, the rig keeping real

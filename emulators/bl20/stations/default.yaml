@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../../docs/schemas/station.schema.json
 # The default station of docs/architecture.md: a Turck BL20-PG-EN gateway with three modules.
 # Reference for every key: docs/gateway.md. Confidence marks as in docs/hardware.md:
 # [V] vendor's own document, [A] sibling product (Turck FGEN/TBEN, Eaton XI/ON),

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../../docs/schemas/station.schema.json
 # The station of the foreign-writer incident (scenarios/faults/foreign_writer.yaml): the
 # default station, but with the factory connection mode 0 (every connection may write
 # [A]), so that a second master can write 0x1130 and take the write permission. The

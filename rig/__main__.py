@@ -1,0 +1,7 @@
+"""``python -m rig``: the same as ``hilrig``."""
+
+import sys
+
+from rig.cli.main import main
+
+sys.exit(main())
