@@ -28,7 +28,19 @@ from fmu.variables import BOOLEAN_BASE, INTEGER_BASE, ScalarVariable, expand
 MODEL_IDENTIFIER = "ConveyorPlant"
 SOURCE_DIR = Path(__file__).resolve().parent / "src"
 DEFAULT_OUTPUT = Path("build") / "fmu" / f"{MODEL_IDENTIFIER}.fmu"
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
+CFLAGS = (
+    "-std=c99",
+    "-O2",
+    "-fPIC",
+    "-shared",
+    # Only the FMI API leaves the binary: fmi2Functions.h marks each fmi2* function
+    # visibility("default") (FMI2_Export), everything else (model_do_step, object_step,
+    # ...) stays inside, so it cannot clash with a symbol of the importer or another FMU.
+    "-fvisibility=hidden",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+)
 GENERATED = ("model_variables.h", "model_tables.h")
 
 

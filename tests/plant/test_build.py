@@ -4,6 +4,7 @@ and the signal map held against modelDescription.xml."""
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -175,3 +176,45 @@ def test_fmpy_compile_rebuilds_from_the_packed_sources(fmu_path: Path, tmp_path:
     # the belt coasts from 0.3 m/s with tau = 0.25 s: the object rides 0.3 * tau (1 - e^-2)
     assert runs[0]["obj1_front_m"][-1] == pytest.approx(0.075 * (1 - 2.718281828459045**-2))
     assert runs[0]["obj1_front_m"][-1] == pytest.approx(runs[1]["obj1_front_m"][-1], abs=1e-9)
+
+
+def _binary(fmu_path: Path, tmp_path: Path) -> Path:
+    """The FMU's shared library, unpacked."""
+    with zipfile.ZipFile(fmu_path) as zf:
+        name = next(n for n in zf.namelist() if n.startswith("binaries/") and n.endswith(".so"))
+        return Path(zf.extract(name, tmp_path))
+
+
+def test_only_the_fmi2_functions_are_exported(fmu_path: Path, tmp_path: Path) -> None:
+    nm = subprocess.run(
+        ["nm", "-D", "--defined-only", str(_binary(fmu_path, tmp_path))],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    exported = {line.split()[-1] for line in nm.splitlines() if line.strip()}
+    assert exported, nm
+    assert {s for s in exported if not s.startswith("fmi2")} == set()
+    # the API an FMI 2.0 Co-Simulation importer calls is all there
+    assert {"fmi2Instantiate", "fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2Terminate",
+            "fmi2FreeInstance", "fmi2GetFMUstate", "fmi2SerializeFMUstate"} <= exported  # fmt: skip
+    # and fmpy still loads and steps it
+    from fmpy import simulate_fmu
+
+    result = simulate_fmu(str(fmu_path), stop_time=0.01, output=["c1_speed_m_s"])
+    assert len(result) > 1
+
+
+def test_docs_name_the_glibc_the_binary_needs(fmu_path: Path, tmp_path: Path) -> None:
+    dump = subprocess.run(
+        ["objdump", "-T", str(_binary(fmu_path, tmp_path))],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    versions = {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_([\d.]+)", dump)}
+    assert versions, dump
+    highest = ".".join(str(x) for x in max(versions))
+    docs = (Path(__file__).resolve().parents[2] / "docs" / "plant.md").read_text()
+    assert f"needs glibc {highest} or later" in docs
+    assert f"`GLIBC_{highest}`" in docs
