@@ -70,9 +70,13 @@ def test_python_m_rig_is_hilrig() -> None:
     via_rig = hilrig("schema", "station", module="rig")
     assert via_rig.returncode == 0, via_rig.stderr
     assert via_rig.stdout == schema_cli.schema_text("station")
-    helps = hilrig("--help", module="rig").stdout
-    for command in ("fmu", "plant", "run", "fat", "report", "gateway", "canbus", "schema"):
-        assert command in helps
+
+    def commands(text: str) -> list[str]:
+        return re.findall(r"^    (\w+) {2,}\S", text, re.MULTILINE)
+
+    listed = commands(hilrig("--help", module="rig").stdout)
+    assert listed == commands(hilrig("--help").stdout)
+    assert {"fmu", "plant", "run", "fat", "report", "gateway", "canbus", "schema"} <= set(listed)
 
 
 # ------------------------------------------------------------------------ exit codes
