@@ -124,39 +124,43 @@ def test_the_rig_breaking_exits_3_not_1(
     assert "internal error" in err
 
 
+def _run_state(out: Path) -> str | None:
+    """run.json's state (written atomically), None before it exists."""
+    try:
+        return str(json.loads((out / "run.json").read_text(encoding="utf-8"))["state"])
+    except (FileNotFoundError, json.JSONDecodeError, KeyError):
+        return None
+
+
 def test_sigint_during_a_run_exits_130_and_the_run_keeps_the_seed(tmp_path: Path) -> None:
     path = smoke(tmp_path, "long", duration_s=30.0)
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "rig.cli", "run", str(path), "--time", "real", "--seed", "7",
-         "--out", str(out)],
+         "--out", str(out), "--no-progress"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         cwd=REPO,
     )  # fmt: skip
     try:
-        assert proc.stderr is not None
+        # interrupted once the run is under way: waiting for the controller or running
+        # (on a loaded machine the controller may take long to come up; either will do)
         deadline = time.monotonic() + CLI_TIMEOUT_S
-        seen = []
-        # the progress display's first line: the plant is running
-        while time.monotonic() < deadline:
-            line = proc.stderr.readline()
-            seen.append(line)
-            if "/ 30.00 s" in line or not line:
-                break
-        assert "/ 30.00 s" in seen[-1], "".join(seen)
+        while _run_state(out) not in ("waiting_for_controller", "running"):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, f"run.json state {_run_state(out)!r}"
+            time.sleep(0.05)
         proc.send_signal(signal.SIGINT)  # our own child, by PID
         _stdout, err = proc.communicate(timeout=60.0)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 130, "".join(seen) + err
+    assert proc.returncode == 130, err
     assert "interrupted" in err
-    run = json.loads((out / "run.json").read_text(encoding="utf-8"))
-    assert run["state"] == "cut_short"
-    assert run["reason"] == "interrupted"
+    assert _run_state(out) == "cut_short"
+    assert json.loads((out / "run.json").read_text(encoding="utf-8"))["reason"] == "interrupted"
     plan = json.loads((out / "plan.json").read_text(encoding="utf-8"))
     assert plan["scenario"]["seed"] == 7  # --seed reached the run (the smoke file says 0)
 
