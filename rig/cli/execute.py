@@ -41,6 +41,7 @@ class Outcome:
             judgements=self.judgements,
             duration_s=self.wall_s,
             error=self.error,
+            complete=self.evaluation is not None and self.evaluation.facts.complete,
         )
 
 

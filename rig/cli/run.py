@@ -152,6 +152,7 @@ def rebuild_report(args: argparse.Namespace) -> int:
                 passed=evaluation.passed,
                 judgements=evaluation.judgements,
                 duration_s=evaluation.facts.duration_s,
+                complete=evaluation.facts.complete,
             )
         )
     write_junit(folder / "junit.xml", summaries, suite=folder.name)

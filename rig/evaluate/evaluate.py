@@ -3,8 +3,9 @@ then one judgement per expectation (and the rig's own requirements). Reads only 
 run's files, so `hilrig report DIR` can redo it; never reads the controller's own log.
 
 ``metrics.json`` (:func:`write_metrics`) holds the judgements as numbers with units and
-limits, the facts they were measured from, and ``schema_version``; its reference is
-docs/scenarios.md ("metrics.json").
+limits, the facts they were measured from, the run's provenance and plant-time origin,
+and ``schema_version``; its reference is docs/scenarios.md ("metrics.json") and its
+published JSON Schema ``docs/metrics.schema.json`` (:data:`SCHEMA_FILE`).
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from rig.evaluate.measurements import Judgement
 
 METRICS_FILE = "metrics.json"
 # 1: judgements as typed measurements (name, unit, value, limits, passed), facts apart.
-SCHEMA_VERSION = 1
+# 2: the run's provenance (rig.records.provenance) and plant-time origin.
+SCHEMA_VERSION = 2
 
 
 @dataclass(kw_only=True)
@@ -49,11 +51,21 @@ class Evaluation:
         )
 
     def to_json(self) -> dict[str, Any]:
+        info = self.data.info
+        origin = (
+            None
+            if info.origin_clock_s is None
+            else {"clock_s": info.origin_clock_s, "epoch_s": info.origin_epoch_s}
+        )
         return {
             "schema_version": SCHEMA_VERSION,
             "scenario": self.scenario,
             "passed": self.passed,
             "complete": self.facts.complete,
+            "time": info.time,
+            # the run's own (run.json), also when `hilrig report` judges it again later
+            "provenance": info.provenance or None,
+            "plant_time_origin": origin,
             "expectations": [j.to_json() for j in self.judgements],
             "facts": self.facts.to_json(),
         }

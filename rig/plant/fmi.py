@@ -44,6 +44,7 @@ class _VarRef:
     type: str
     value_reference: int
     causality: str
+    unit: str | None = None
 
 
 @dataclass
@@ -83,6 +84,11 @@ def _make_callbacks(log: _LogBook) -> tuple[fmi2CallbackFunctions, list[Any]]:
     return callbacks, keep
 
 
+def fmu_guid(fmu_path: Path) -> str:
+    """The GUID of the FMU at ``fmu_path`` (its model description's)."""
+    return str(read_model_description(str(fmu_path)).guid)
+
+
 class Plant:
     """One instance of the ConveyorPlant FMU, initialized and ready to step.
 
@@ -104,9 +110,10 @@ class Plant:
         self._get_plans: dict[tuple[str, ...], list[tuple[str, list[int], list[str]]]] = {}
         description = read_model_description(str(self.fmu_path))
         self._vars: dict[str, _VarRef] = {
-            v.name: _VarRef(v.name, v.type, v.valueReference, v.causality)
+            v.name: _VarRef(v.name, v.type, v.valueReference, v.causality, v.unit)
             for v in description.modelVariables
         }
+        self.guid: str = description.guid
         self._unzip_dir = Path(tempfile.mkdtemp(prefix="plant-fmu-"))
         extract(str(self.fmu_path), str(self._unzip_dir))
         self._callbacks, self._keep = _make_callbacks(self._log)
@@ -189,8 +196,18 @@ class Plant:
             self._get_plans[key] = plan
         result: dict[str, Value] = {}
         for getter, vrs, chosen_names in plan:
-            result.update(zip(chosen_names, self._call(getter, vrs), strict=True))
+            values = self._call(getter, vrs)
+            if getter == "getBoolean":
+                # fmpy returns fmi2Boolean as the C int it is: a Boolean is a bool here
+                # (the truth trace stores it as one)
+                values = [bool(v) for v in values]
+            result.update(zip(chosen_names, values, strict=True))
         return {name: result[name] for name in key}
+
+    def units(self, names: Iterable[str]) -> dict[str, str | None]:
+        """The model description's unit of each variable (None: it declares none, as
+        for counts and flags). Raises PlantError for an unknown name."""
+        return {ref.name: ref.unit for ref in self._refs(names)}
 
     def step(self, step_s: float) -> None:
         """Advance the plant by ``step_s`` seconds (the FMU subdivides at its internal step)."""

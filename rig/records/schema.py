@@ -329,7 +329,11 @@ class RunInfo:
 
     ``state``: starting, waiting_for_controller, running, then complete or cut_short
     (a run whose file still says running was killed). ``origin_clock_s`` is plant time 0
-    on the rig clock (None until the plant starts)."""
+    on the rig clock (None until the plant starts). ``clock_epoch_offset_s`` turns the
+    rig clock into wall-clock epoch seconds (epoch = clock + offset: measured when the
+    run started, so in virtual time it is the run's wall-clock start plus virtual time);
+    ``origin_epoch_s`` is plant time 0 so expressed (can.asc's stamps are on that scale).
+    ``provenance``: :class:`rig.records.provenance.Provenance` as JSON."""
 
     scenario: str
     scenario_path: str
@@ -349,6 +353,9 @@ class RunInfo:
     wall_s: float | None = None  # wall seconds of the run phase
     real_time_factor: float | None = None  # plant seconds per wall second of the run phase
     virtual_time: dict[str, int] = field(default_factory=dict)  # the time master's grants
+    clock_epoch_offset_s: float | None = None
+    origin_epoch_s: float | None = None
+    provenance: dict[str, Any] = field(default_factory=dict)
 
     def write(self, folder: Path) -> None:
         partial = Path(folder) / (RUN_FILE + ".partial")

@@ -9,9 +9,11 @@ footer does not. :meth:`TraceRecorder.close` then writes ``trace.parquet`` from 
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -34,14 +36,34 @@ def _arrow_type(value: Value) -> pa.DataType:
     return pa.float64()
 
 
+# The trace's schema metadata (docs/scenarios.md, "trace.parquet"): each key's value is
+# a JSON document. Each column's own metadata holds its unit under UNIT_KEY.
+PROVENANCE_KEY = "provenance"  # rig.records.provenance.Provenance
+ORIGIN_KEY = "plant_time_origin"  # {"clock_s", "epoch_s"}: plant time 0
+UNITS_KEY = "units"  # {column: unit or null}
+UNIT_KEY = b"unit"
+
+
 class TraceRecorder:
     """Records rows of ``{column: value}`` with a fixed set of columns.
 
-    The schema is taken from the first row. ``rig_time_s`` and ``plant_time_s`` are
-    expected among the columns (the rig's clock and the plant clock).
+    The schema is taken from the first row (a bool column is Arrow's bool). ``rig_time_s``
+    and ``plant_time_s`` are expected among the columns (the rig's clock and the plant
+    clock). ``units`` gives the columns' units (the FMU's model description; a column
+    not named has none); ``metadata`` the schema's JSON documents, which
+    :meth:`set_metadata` can add to until the first row.
     """
 
-    def __init__(self, folder: Path, *, flush_rows: int = 250) -> None:
+    def __init__(
+        self,
+        folder: Path,
+        *,
+        flush_rows: int = 250,
+        units: Mapping[str, str | None] | None = None,
+        metadata: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.units = dict(units or {})
+        self.metadata: dict[str, Any] = dict(metadata or {})
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.stream_path = self.folder / "trace.arrows"
@@ -57,7 +79,7 @@ class TraceRecorder:
     def append(self, row: Mapping[str, Value]) -> None:
         if self._columns is None:
             self._columns = list(row)
-            self._schema = pa.schema([(n, _arrow_type(v)) for n, v in row.items()])
+            self._schema = self._make_schema(row)
             self._rows = {n: [] for n in self._columns}
             self._sink = pa.OSFile(str(self.stream_path), "wb")
             self._writer = ipc.new_stream(self._sink, self._schema)
@@ -70,6 +92,22 @@ class TraceRecorder:
         self._buffered += 1
         if self._buffered >= self.flush_rows:
             self.flush()
+
+    def set_metadata(self, key: str, doc: Any) -> None:
+        """Add a JSON document to the schema's metadata. Raises ValueError after the
+        first row (the stream's schema is written then)."""
+        if self._schema is not None:
+            raise ValueError(f"the trace's schema is written: too late to add {key!r}")
+        self.metadata[key] = doc
+
+    def _make_schema(self, row: Mapping[str, Value]) -> pa.Schema:
+        units = {n: self.units.get(n) for n in row}
+        fields = [
+            pa.field(n, _arrow_type(v), metadata=None if units[n] is None else {UNIT_KEY: units[n]})
+            for n, v in row.items()
+        ]
+        docs = {**self.metadata, UNITS_KEY: units}
+        return pa.schema(fields, metadata={k: json.dumps(v) for k, v in docs.items()})
 
     def flush(self) -> None:
         if self._writer is None or self._buffered == 0:
@@ -117,6 +155,13 @@ def read_stream(path: Path) -> pa.Table:
             except (pa.ArrowInvalid, OSError):
                 break  # a batch cut short by a crash: keep what came before
     return pa.Table.from_batches(batches, schema=schema)
+
+
+def trace_metadata(table: pa.Table) -> dict[str, Any]:
+    """The trace's schema metadata, each key's JSON document decoded (empty for a trace
+    written without it)."""
+    raw = table.schema.metadata or {}
+    return {key.decode(): json.loads(value) for key, value in raw.items()}
 
 
 def recover(folder: Path) -> Recovered:

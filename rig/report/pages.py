@@ -6,7 +6,9 @@ Everything is rebuilt from a run's recorded files (``hilrig report DIR``).
 from __future__ import annotations
 
 import html
+import socket
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
@@ -18,17 +20,23 @@ from rig.evaluate.evaluate import Evaluation
 from rig.evaluate.facts import RunFacts, output_bit
 from rig.evaluate.loaded import RunData
 from rig.evaluate.measurements import Judgement
+from rig.records.schema import RunInfo
 from rig.report import text
 
 
 @dataclass(frozen=True, kw_only=True)
 class RunSummary:
+    """One run of a suite. ``error``: why it could not be set up, or why the rig cut it
+    short; ``complete``: it ran to its end (a run cut short is an error in junit.xml,
+    whatever its expectations say); ``duration_s``: wall seconds."""
+
     name: str
     folder: Path
     passed: bool
     judgements: list[Judgement]
     duration_s: float
     error: str | None = None
+    complete: bool = True
 
 
 def plot_run(data: RunData, facts: RunFacts, folder: Path) -> list[Path]:
@@ -126,6 +134,73 @@ def _table(judgements: list[Judgement]) -> str:
     )
 
 
+def _number(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.6g}"
+
+
+def _numbers(judgements: list[Judgement]) -> str:
+    """Every measurement of every verdict as the number metrics.json holds (SI units),
+    with its limits and its samples."""
+    rows = []
+    for j in judgements:
+        for meas in j.measurements:
+            verdict = "PASS" if meas.passed else "FAIL"
+            limits = ", ".join(
+                f"{label} {_number(v)}"
+                for label, v in (("min", meas.low), ("above", meas.above), ("max", meas.high))
+                if v is not None
+            )
+            samples = "" if meas.values is None else ", ".join(_number(v) for v in meas.values)
+            rows.append(
+                f"<tr class='{verdict.lower()}'><td>{html.escape(j.kind)}</td>"
+                f"<td>{html.escape(meas.name)}</td><td class='value'>{_number(meas.value)}</td>"
+                f"<td>{html.escape(meas.unit)}</td><td>{html.escape(limits)}</td>"
+                f"<td class='verdict'>{verdict}</td><td>{html.escape(samples)}</td></tr>"
+            )
+    return (
+        "<table class='numbers'><tr><th>expectation</th><th>measurement</th><th>value</th>"
+        "<th>unit</th><th>limits</th><th>verdict</th><th>samples</th></tr>"
+        + "".join(rows)
+        + "</table>"
+    )
+
+
+def _origin(info: RunInfo) -> str:
+    if info.origin_clock_s is None:
+        return "not reached"
+    epoch = "" if info.origin_epoch_s is None else f", epoch {info.origin_epoch_s:.6f} s"
+    return f"rig clock {info.origin_clock_s:.6f} s{epoch}"
+
+
+def _provenance(info: RunInfo) -> str:
+    """Where the run's numbers come from (run.json's provenance) as a table."""
+    prov = info.provenance
+    if not prov:
+        return "<p>This run's files carry no provenance.</p>"
+    commit = prov.get("commit") or "not a git checkout"
+    if prov.get("commit_dirty"):
+        commit += " (with uncommitted changes)"
+    packages = prov.get("packages") or {}
+    rows = [
+        ("project", f"{prov.get('project')} {prov.get('project_version') or '(not installed)'}"),
+        ("commit", commit),
+        ("scenario file", prov.get("scenario_file")),
+        ("seed", prov.get("seed")),
+        ("time mode", prov.get("time_mode")),
+        ("FMU GUID", prov.get("fmu_guid")),
+        ("FMU SHA-256", prov.get("fmu_sha256")),
+        ("machine", f"{prov.get('hostname')} ({prov.get('machine')})"),
+        ("Python", prov.get("python")),
+        ("packages", ", ".join(f"{k} {v}" for k, v in packages.items())),
+        ("started", prov.get("started_wall_time")),
+        ("plant time 0", _origin(info)),
+    ]
+    cells = "".join(
+        f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows
+    )
+    return f"<table class='provenance'>{cells}</table>"
+
+
 # marks each plot once the browser has decoded it: a headless browser test reads it back
 IMG_LOADED = "onload=\"this.dataset.loaded='yes'\""
 
@@ -152,6 +227,10 @@ def write_run_report(folder: Path, evaluation: Evaluation) -> Path:
 <h1>Scenario {html.escape(facts.scenario)}</h1>
 <p class='banner {"pass" if passed else "fail"}'>{"PASSED" if passed else "FAILED"}</p>{cut}
 {_table(evaluation.judgements)}
+<h2>Measurements</h2>
+{_numbers(evaluation.judgements)}
+<h2>Provenance</h2>
+{_provenance(evaluation.data.info)}
 <h2>Real-time health</h2>
 <p>plant lag p99 {text.quantity(timing.plant_lag_p99_s, "s")}, max
 {text.quantity(timing.plant_lag_max_s, "s")}; ticker overruns {timing.ticker_overruns};
@@ -200,18 +279,83 @@ def write_suite_report(folder: Path, runs: list[RunSummary]) -> Path:
     return path
 
 
+def _run_info(folder: Path) -> RunInfo | None:
+    """A run's run.json (None when it has none or it cannot be read)."""
+    try:
+        return RunInfo.read(folder)
+    except (OSError, ValueError, TypeError):
+        return None
+
+
+# A case's own properties in junit.xml, from its run's provenance; the suite's are what
+# its runs share.
+CASE_PROPERTIES = ("scenario_file", "seed", "fmu_guid", "time_mode")
+SUITE_PROPERTIES = ("project_version", "commit", "commit_dirty", "fmu_guid", "fmu_sha256")
+
+
+def _properties(parent: ET.Element, values: dict[str, Any]) -> None:
+    props = ET.SubElement(parent, "properties")
+    for name, value in values.items():
+        shown = "" if value is None else str(value).lower() if isinstance(value, bool) else value
+        ET.SubElement(props, "property", name=name, value=str(shown))
+
+
+def _shared(provenances: list[dict[str, Any]]) -> dict[str, Any]:
+    """What every run's provenance says alike (a suite's properties): the project, the
+    plant model and the package versions."""
+    known = [p for p in provenances if p]
+    if not known:
+        return {}
+    shared: dict[str, Any] = {}
+    for name in SUITE_PROPERTIES:
+        if all(p.get(name) == known[0].get(name) for p in known):
+            shared[name] = known[0].get(name)
+    packages = known[0].get("packages") or {}
+    if all(p.get("packages") == packages for p in known):
+        shared.update({f"package.{k}": v for k, v in packages.items()})
+    return shared
+
+
 def write_junit(path: Path, runs: list[RunSummary], *, suite: str) -> Path:
-    failures = sum(1 for r in runs if not r.passed)
+    """junit.xml of a suite: one case per run, with the run's provenance as properties.
+
+    A run that could not be set up or was cut short is an ``<error>`` (the rig could not
+    judge it whole); a run whose expectations failed is a ``<failure>``. The suite's
+    ``timestamp`` is its first run's start (ISO 8601), ``time`` the runs' wall seconds,
+    ``hostname`` the machine the runs ran on."""
+    infos = [_run_info(r.folder) for r in runs]
+    provenances = [i.provenance if i is not None else {} for i in infos]
+    errored = [r.error is not None or not r.complete for r in runs]
+    failed = [not r.passed and not e for r, e in zip(runs, errored, strict=True)]
+    starts = sorted(i.started_wall_time for i in infos if i is not None)
+    hosts = {str(p["hostname"]) for p in provenances if p.get("hostname")}
     root = ET.Element("testsuites")
     ts = ET.SubElement(
-        root, "testsuite", name=suite, tests=str(len(runs)), failures=str(failures), errors="0"
+        root,
+        "testsuite",
+        name=suite,
+        tests=str(len(runs)),
+        failures=str(sum(failed)),
+        errors=str(sum(errored)),
+        skipped="0",
+        time=f"{sum(r.duration_s for r in runs):.3f}",
+        timestamp=starts[0] if starts else datetime.now().astimezone().isoformat("T", "seconds"),
+        hostname=hosts.pop() if len(hosts) == 1 else socket.gethostname(),
     )
-    for r in runs:
+    _properties(ts, _shared(provenances))
+    for r, info, prov, error in zip(runs, infos, provenances, errored, strict=True):
         case = ET.SubElement(
             ts, "testcase", classname=suite, name=r.name, time=f"{r.duration_s:.3f}"
         )
-        if not r.passed:
-            message = r.error or text.failure_message(r.judgements)
+        if prov:
+            _properties(case, {name: prov.get(name) for name in CASE_PROPERTIES})
+        if error:
+            message = r.error or (
+                f"cut short: {info.cut_short_reason()}" if info is not None else "cut short"
+            )
+            ET.SubElement(case, "error", message=message, type="RunError").text = message
+        elif not r.passed:
+            message = text.failure_message(r.judgements)
             ET.SubElement(case, "failure", message=message).text = message
     ET.ElementTree(root).write(path, encoding="utf-8", xml_declaration=True)
     return path

@@ -31,6 +31,7 @@ import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 
 import yaml
@@ -49,12 +50,13 @@ from emulators.canbus.hub import CanFrame, CanHub
 from rig.faults.scheduler import FaultScheduler, FaultTargets
 from rig.plan.plan import RunPlan
 from rig.plan.scenario import TimeMode
-from rig.plant.fmi import Plant, Value
+from rig.plant.fmi import Plant, Value, fmu_guid
 from rig.plant.locked import LockedPlant
 from rig.plant.simulate import ensure_fmu
 from rig.records.canopen import controlword_cob_ids
+from rig.records.provenance import Provenance, provenance
 from rig.records.schema import CONTROLLER_CONNECTION, STOP_REQUESTED, RunInfo
-from rig.records.trace import TraceRecorder
+from rig.records.trace import ORIGIN_KEY, PROVENANCE_KEY, TraceRecorder
 from rig.run.peers import peer_belongs_to
 from rig.run.progress import Progress
 from rig.run.taps import InterfaceTaps
@@ -205,8 +207,19 @@ def controller_command(config_path: Path) -> list[str]:
     return [sys.executable, "-m", "rig.run.child", "--", *program]
 
 
-def _wall_time() -> str:
-    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+def _wall_time(epoch_s: float | None = None) -> str:
+    """An epoch instant (default: now) as local ISO 8601 with its UTC offset."""
+    at = datetime.fromtimestamp(time.time() if epoch_s is None else epoch_s).astimezone()
+    return at.isoformat(timespec="milliseconds")
+
+
+# What can.asc's stamps are in each time mode (its header says so; docs/canbus.md).
+ASC_STAMPS = {
+    TimeMode.REAL: "time real: stamps are wall-clock instants (the rig's monotonic clock "
+    "set to the epoch when the run started)",
+    TimeMode.VIRTUAL: "time virtual: stamps are the run's wall-clock start plus virtual "
+    "time, not the wall-clock instants the frames were carried at",
+}
 
 
 class _Run:
@@ -219,9 +232,13 @@ class _Run:
         out: Path,
         clock: Clock,
         info: RunInfo,
+        provenance: Provenance,
+        epoch_offset_s: float,
         master: TimeMaster | None = None,
     ) -> None:
         self.plan = plan
+        self.provenance = provenance
+        self.epoch_offset_s = epoch_offset_s  # epoch = rig clock + this
         self.master = master  # virtual time: the time master (None: real time)
         self.out = out
         self.clock = clock
@@ -261,14 +278,27 @@ class _Run:
         command: Callable[[Path], list[str]],
     ) -> None:
         stack.callback(self.taps.close)
-        trace = TraceRecorder(self.out, flush_rows=250)
+        trace = TraceRecorder(
+            self.out, flush_rows=250, metadata={PROVENANCE_KEY: self.provenance.to_json()}
+        )
         stack.callback(trace.close)
-        can_asc = CanRecorder(path=self.out / "can.asc")
+        can_asc = CanRecorder(
+            path=self.out / "can.asc",
+            epoch_offset_s=self.epoch_offset_s,
+            notes=(
+                f"conveyor-hil run of {self.plan.name}; hub clock = the rig clock",
+                ASC_STAMPS[self.plan.time],
+            ),
+        )
         stack.callback(can_asc.close)
+        self._can_asc = can_asc
         self.plant = Plant(
             fmu_path, parameters=dict(self.plan.plant_parameters), inputs=self.plan.scenario.inputs
         )
         stack.callback(self.plant.close)
+        trace.units.update(
+            {"rig_time_s": "s", "plant_time_s": "s", **self.plant.units(self.plan.truth_columns)}
+        )
         self.locked = LockedPlant(
             self.plant, clock=self.clock, tick_s=TICK_S, record=self.plan.truth_columns
         )
@@ -462,9 +492,15 @@ class _Run:
     async def run(self, show: Progress) -> None:
         """Plant time 0 now; tick to ``duration_s`` unless the controller exits first."""
         self.locked.start()
+        origin_clock_s = self.locked.origin_clock_s
         self.info.state = "running"
-        self.info.origin_clock_s = self.locked.origin_clock_s
+        self.info.origin_clock_s = origin_clock_s
+        self.info.origin_epoch_s = origin_clock_s + self.epoch_offset_s
         self.info.write(self.out)
+        self._can_asc.mark_origin(clock_s=origin_clock_s)
+        self._trace.set_metadata(
+            ORIGIN_KEY, {"clock_s": origin_clock_s, "epoch_s": self.info.origin_epoch_s}
+        )
         self.taps.event("origin", plant_time_s=0.0)
         self._next_flush_s = 0.0
         self._walks = list(self.plan.walks)
@@ -570,16 +606,40 @@ async def run_plan(
     for stale in STALE_FILES:
         (out / stale).unlink(missing_ok=True)
     fmu_path = ensure_fmu()
+    # the rig clock against the wall clock, once: can.asc's stamps and the origin's
+    # epoch follow from it (in virtual time: the wall-clock start plus virtual time)
+    started_epoch_s = time.time()
+    epoch_offset_s = started_epoch_s - clock.now_s()
+    started = _wall_time(started_epoch_s)
+    made = provenance(
+        scenario=plan.name,
+        scenario_file=plan.scenario_path,
+        seed=plan.scenario.seed,
+        time_mode=plan.time.value,
+        fmu_path=fmu_path,
+        fmu_guid=fmu_guid(fmu_path),
+        started_wall_time=started,
+    )
     info = RunInfo(
         scenario=plan.name,
         scenario_path=str(plan.scenario_path),
         pid=os.getpid(),
-        started_wall_time=_wall_time(),
+        started_wall_time=started,
         time=plan.time.value,
+        clock_epoch_offset_s=epoch_offset_s,
+        provenance=made.to_json(),
     )
     info.write(out)
     plan.write(out)  # the evaluation and `hilrig report` read the plan back from here
-    run = _Run(plan, out=out, clock=clock, info=info, master=master)
+    run = _Run(
+        plan,
+        out=out,
+        clock=clock,
+        info=info,
+        provenance=made,
+        epoch_offset_s=epoch_offset_s,
+        master=master,
+    )
     show = Progress(duration_s=plan.scenario.duration_s, enabled=progress)
     try:
         async with contextlib.AsyncExitStack() as stack:

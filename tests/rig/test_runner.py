@@ -87,7 +87,7 @@ def test_run_writes_every_file_and_leaves_nothing_running(tmp_path: Path) -> Non
     assert run["state"] == "complete"
     assert not _alive(int(run["controller_pid"]))
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["schema_version"] == 1
+    assert metrics["schema_version"] == 2
     assert [e["kind"] for e in metrics["expectations"]] == [
         "rig_real_time",
         "run_complete",
