@@ -16,6 +16,7 @@ The test ids carry the mode: ``example3_singulation[virtual]``."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ import pytest
 from rig.cli.execute import Outcome, execute, format_table
 from rig.plan.plan import RunPlan, load_plans
 from rig.plan.scenario import TimeMode
+from tests.schemas import validate_metrics
 
 REAL_TIME_SUBSET = frozenset({"can_silence", "modbus_delay"})
 """Run in real time too by default: a CAN fault and a Modbus fault (their timeouts on the
@@ -82,6 +84,8 @@ class ScenarioItem(pytest.Item):
     def runtest(self) -> None:
         out = Path(self.config.getoption("--scenario-out")) / self.plan.time.value / self.plan.name
         self.outcome = execute(self.plan, out=out, progress=False)
+        if (out / "metrics.json").is_file():  # every run's file fits the published schema
+            validate_metrics(json.loads((out / "metrics.json").read_text(encoding="utf-8")))
         if not self.outcome.passed:
             raise ScenarioFailedError(format_table(self.outcome))
 

@@ -16,6 +16,7 @@ import contextlib
 import logging
 import signal
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -92,11 +93,16 @@ def run_canbus(args: argparse.Namespace) -> int:
         raise CanCliError(f"--port must be within 0..65535, got {args.port}")
 
     async def main() -> None:
+        clock = MonotonicClock()
         hub = CanHub(
-            clock=MonotonicClock(),
-            config=HubConfig(host=args.host, port=args.port, channel=args.channel),
+            clock=clock, config=HubConfig(host=args.host, port=args.port, channel=args.channel)
         )
-        recorder = CanRecorder(path=args.record) if args.record is not None else None
+        # the record's stamps in wall-clock epoch seconds, as a run's can.asc
+        recorder = (
+            CanRecorder(path=args.record, epoch_offset_s=time.time() - clock.now_s())
+            if args.record is not None
+            else None
+        )
         if recorder is not None:
             hub.add_tap(recorder)
         await hub.start()

@@ -11,8 +11,8 @@ import can
 import pytest
 
 from emulators.canbus.asc_recorder import CanRecorder
-from emulators.canbus.hub import CanFrame
 from emulators.canbus.bus_faults import BusFaults
+from emulators.canbus.hub import CanFrame
 from tests.canbus.conftest import start_hub, stop_hub
 from tests.canbus.helpers import recv_all, stock_bus
 
