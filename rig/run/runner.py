@@ -583,6 +583,37 @@ class _Run:
         self.info.controller_exit_code = proc.returncode
 
 
+def _start_info(
+    plan: RunPlan, *, clock: Clock, fmu_path: Path
+) -> tuple[RunInfo, Provenance, float]:
+    """run.json at the start, the run's provenance and the offset from the rig clock to
+    the epoch (epoch = clock + offset). The rig clock is read against the
+    wall clock here, once: can.asc's stamps and the origin's epoch follow from their
+    difference (in virtual time: the wall-clock start plus virtual time)."""
+    started_epoch_s = time.time()
+    epoch_offset_s = started_epoch_s - clock.now_s()
+    started = _wall_time(started_epoch_s)
+    made = provenance(
+        scenario=plan.name,
+        scenario_file=plan.scenario_path,
+        seed=plan.scenario.seed,
+        time_mode=plan.time.value,
+        fmu_path=fmu_path,
+        fmu_guid=fmu_guid(fmu_path),
+        started_wall_time=started,
+    )
+    info = RunInfo(
+        scenario=plan.name,
+        scenario_path=str(plan.scenario_path),
+        pid=os.getpid(),
+        started_wall_time=started,
+        time=plan.time.value,
+        clock_epoch_offset_s=epoch_offset_s,
+        provenance=made.to_json(),
+    )
+    return info, made, epoch_offset_s
+
+
 async def run_plan(
     plan: RunPlan,
     *,
@@ -606,29 +637,7 @@ async def run_plan(
     for stale in STALE_FILES:
         (out / stale).unlink(missing_ok=True)
     fmu_path = ensure_fmu()
-    # the rig clock against the wall clock, once: can.asc's stamps and the origin's
-    # epoch follow from it (in virtual time: the wall-clock start plus virtual time)
-    started_epoch_s = time.time()
-    epoch_offset_s = started_epoch_s - clock.now_s()
-    started = _wall_time(started_epoch_s)
-    made = provenance(
-        scenario=plan.name,
-        scenario_file=plan.scenario_path,
-        seed=plan.scenario.seed,
-        time_mode=plan.time.value,
-        fmu_path=fmu_path,
-        fmu_guid=fmu_guid(fmu_path),
-        started_wall_time=started,
-    )
-    info = RunInfo(
-        scenario=plan.name,
-        scenario_path=str(plan.scenario_path),
-        pid=os.getpid(),
-        started_wall_time=started,
-        time=plan.time.value,
-        clock_epoch_offset_s=epoch_offset_s,
-        provenance=made.to_json(),
-    )
+    info, made, epoch_offset_s = _start_info(plan, clock=clock, fmu_path=fmu_path)
     info.write(out)
     plan.write(out)  # the evaluation and `hilrig report` read the plan back from here
     run = _Run(
