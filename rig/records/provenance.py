@@ -57,14 +57,6 @@ class Provenance:
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
 
-    @classmethod
-    def from_json(cls, doc: dict[str, Any]) -> Provenance:
-        """Raises ValueError for a document that is not a provenance record."""
-        try:
-            return cls(**doc)
-        except TypeError as exc:
-            raise ValueError(f"not a provenance record: {exc}") from exc
-
 
 def provenance(
     *,

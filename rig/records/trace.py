@@ -157,13 +157,6 @@ def read_stream(path: Path) -> pa.Table:
     return pa.Table.from_batches(batches, schema=schema)
 
 
-def trace_metadata(table: pa.Table) -> dict[str, Any]:
-    """The trace's schema metadata, each key's JSON document decoded (empty for a trace
-    written without it)."""
-    raw = table.schema.metadata or {}
-    return {key.decode(): json.loads(value) for key, value in raw.items()}
-
-
 def recover(folder: Path) -> Recovered:
     """The trace of a run: trace.parquet if the run closed it, else the stream's batches."""
     folder = Path(folder)

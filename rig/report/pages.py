@@ -155,7 +155,7 @@ def _numbers(judgements: list[Judgement]) -> str:
                 f"<tr class='{verdict.lower()}'><td>{html.escape(j.kind)}</td>"
                 f"<td>{html.escape(meas.name)}</td><td class='value'>{_number(meas.value)}</td>"
                 f"<td>{html.escape(meas.unit)}</td><td>{html.escape(limits)}</td>"
-                f"<td class='verdict'>{verdict}</td><td>{html.escape(samples)}</td></tr>"
+                f"<td class='outcome'>{verdict}</td><td>{html.escape(samples)}</td></tr>"
             )
     return (
         "<table class='numbers'><tr><th>expectation</th><th>measurement</th><th>value</th>"
@@ -207,7 +207,9 @@ IMG_LOADED = "onload=\"this.dataset.loaded='yes'\""
 STYLE = """<style>
 body{font-family:sans-serif;margin:2em;max-width:70em}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;padding:.3em .6em}
-tr.pass td.verdict{background:#cfc}tr.fail td.verdict{background:#fcc}
+tr.pass td.verdict,tr.pass td.outcome{background:#cfc}
+tr.fail td.verdict,tr.fail td.outcome{background:#fcc}
+td.value{text-align:right;font-family:monospace}
 .banner{padding:.5em 1em;font-weight:bold}.banner.pass{background:#cfc}.banner.fail{background:#fcc}
 </style>"""
 
