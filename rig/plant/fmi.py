@@ -113,7 +113,6 @@ class Plant:
             v.name: _VarRef(v.name, v.type, v.valueReference, v.causality, v.unit)
             for v in description.modelVariables
         }
-        self.guid: str = description.guid
         self._unzip_dir = Path(tempfile.mkdtemp(prefix="plant-fmu-"))
         extract(str(self.fmu_path), str(self._unzip_dir))
         self._callbacks, self._keep = _make_callbacks(self._log)

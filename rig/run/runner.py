@@ -213,7 +213,8 @@ def _wall_time(epoch_s: float | None = None) -> str:
     return at.isoformat(timespec="milliseconds")
 
 
-# What can.asc's stamps are in each time mode (its header says so; docs/canbus.md).
+# What can.asc's stamps are in each time mode (its header says so; docs/scenarios.md,
+# "can.asc").
 ASC_STAMPS = {
     TimeMode.REAL: "time real: stamps are wall-clock instants (the rig's monotonic clock "
     "set to the epoch when the run started)",
