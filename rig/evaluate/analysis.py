@@ -17,10 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.errors import ControllerError
 from controller.profile import LavColumn, ProfileSource, column_speeds_m_s, lav_column
 from controller.station import StationReading, decode_image
-from controller.sysid import PlatformIdentification, find_peaks, identification_from_decrement
+from controller.sysid import PlatformIdentification, identify_platform
 from controller.velocity import backward_difference_velocity_m_s
 from rig.evaluate.loaded import RunData
 
@@ -169,29 +168,15 @@ def platform_positions(data: RunData) -> tuple[list[float], list[float]]:
 def platform_identification(
     data: RunData, *, spring_N_m: float, min_amplitude_m: float = 0.02
 ) -> PlatformIdentification:
-    """(11)-(12) from LAH2, the decrement taken over every extremum above
-    ``min_amplitude_m`` (smaller ones are a few beam pitches, quantization rules them).
-
-    The paper's (11b) divides the log ratio of two peaks p periods apart; here the peaks
-    and the troughs (|x| at each, so twice the samples) are fitted by least squares,
-    ``ln a_i = c - sigma t_i``, and delta = sigma t_d: the same decrement, with the 5 mm
-    quantization of each peak averaged out instead of taken from the two ends only.
-    Raises ControllerError with fewer than 3 usable extrema.
-    """
+    """(11)-(12) from LAH2 by the controller's own identification
+    (:func:`controller.sysid.identify_platform`): the decrement fitted by least squares
+    over every extremum above ``min_amplitude_m`` (smaller ones are a few beam pitches,
+    quantization rules them), refined over the samples between them.
+    Raises ControllerError with fewer than 3 usable extrema."""
     times, x = platform_positions(data)
-    upper = find_peaks(times_s=times, positions_m=x)
-    lower = find_peaks(times_s=times, positions_m=[-v for v in x])
-    extrema = sorted([*upper, *lower], key=lambda p: p.at_s)
-    used = [p for p in extrema if p.value_m >= min_amplitude_m]
-    if len(used) < 3:
-        raise ControllerError(
-            f"need at least 3 extrema above {min_amplitude_m} m, found {len(used)}"
-        )
-    t = np.asarray([p.at_s for p in used])
-    a = np.asarray([p.value_m for p in used])
-    sigma = -float(np.polyfit(t, np.log(a), 1)[0])
-    # extrema are half a damped period apart: t_d from their spacing, by least squares
-    t_d = 2.0 * float(np.polyfit(np.arange(len(t)), t, 1)[0])
-    return identification_from_decrement(  # (12a), (12b)
-        delta=sigma * t_d, damped_period_s=t_d, spring_stiffness_N_m=spring_N_m, peaks=tuple(used)
+    return identify_platform(
+        times_s=times,
+        positions_m=x,
+        spring_stiffness_N_m=spring_N_m,
+        min_amplitude_m=min_amplitude_m,
     )
