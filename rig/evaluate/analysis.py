@@ -9,10 +9,13 @@ recorded interface traffic, against the plant truth.
   encoder, from its TPDO on the bus) and DC-C (the object's velocity from LAH1 by (5)).
 - :func:`platform_identification`: Example 2's log-decrement identification (11)-(12)
   from the rods seen by LAH2.
+- :func:`sensor_accuracy`: Table IV's accuracy experiment, the LAH1 readings of an
+  object against its truth (position, velocity by (5), acceleration by (5) on those).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -179,4 +182,114 @@ def platform_identification(
         positions_m=x,
         spring_stiffness_N_m=spring_N_m,
         min_amplitude_m=min_amplitude_m,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReadingErrors:
+    """Table IV's errors: reading minus truth at each reading used (signed; None where
+    (5) had no three edges behind it). Position in m, velocity in m/s, acceleration in
+    m/s2."""
+
+    times_s: tuple[float, ...]
+    position_m: tuple[float, ...]
+    velocity_m_s: tuple[float | None, ...]
+    acceleration_m_s2: tuple[float | None, ...]
+
+
+def _backward_differences(
+    times_s: Sequence[float], values: Sequence[float | None]
+) -> list[float | None]:
+    """(5) at every sample that has two samples before it, all three present."""
+    out: list[float | None] = [None] * len(values)
+    for k in range(2, len(values)):
+        e0, e1, e2 = values[k], values[k - 1], values[k - 2]
+        if e0 is not None and e1 is not None and e2 is not None:
+            out[k] = backward_difference_velocity_m_s(
+                edge_m=e0,
+                previous_edge_m=e1,
+                before_previous_edge_m=e2,
+                period_s=(times_s[k] - times_s[k - 2]) / 2.0,
+            )
+    return out
+
+
+def reading_errors(
+    *,
+    times_s: Sequence[float],
+    edges_m: Sequence[float | None],
+    truth_m: Sequence[float],
+    truth_speed_m_s: Sequence[float],
+    truth_acceleration_m_s2: Sequence[float],
+    readings: int,
+    from_s: float = 0.0,
+) -> ReadingErrors:
+    """Table IV from one edge's readings (one per poll, None where the array reported
+    none) and the truth at the same instants: the first ``readings`` polls at or after
+    ``from_s`` with an edge. The velocity is the paper's (5) on three edges, as the
+    controller computes it; the acceleration is (5) once more on three such velocities
+    (the polls before ``from_s`` give both their history)."""
+    n = len(times_s)
+    if not n == len(edges_m) == len(truth_m) == len(truth_speed_m_s):
+        raise ValueError("readings and truth must have one value per poll")
+    if len(truth_acceleration_m_s2) != n:
+        raise ValueError("readings and truth must have one value per poll")
+    velocity = _backward_differences(times_s, edges_m)
+    acceleration = _backward_differences(times_s, velocity)
+    used = [k for k in range(n) if times_s[k] >= from_s and edges_m[k] is not None][:readings]
+    position: list[float] = []
+    for k in used:
+        edge = edges_m[k]
+        assert edge is not None  # selected above
+        position.append(edge - truth_m[k])
+    v_errors: list[float | None] = []
+    a_errors: list[float | None] = []
+    for k in used:
+        v, a = velocity[k], acceleration[k]
+        v_errors.append(None if v is None else v - truth_speed_m_s[k])
+        a_errors.append(None if a is None else a - truth_acceleration_m_s2[k])
+    return ReadingErrors(
+        times_s=tuple(times_s[k] for k in used),
+        position_m=tuple(position),
+        velocity_m_s=tuple(v_errors),
+        acceleration_m_s2=tuple(a_errors),
+    )
+
+
+TRUTH_DERIVATIVE_HALF_STEP_S = 0.005
+"""The truth's acceleration is the central difference of its speed over +-5 ms (the
+trace is sampled at the ticker and at every request, unevenly)."""
+
+
+def sensor_accuracy(
+    data: RunData, *, object_index: int = 1, readings: int = 50, from_s: float = 0.0
+) -> ReadingErrors:
+    """Table IV from a run: the LAH1 leading edge the controller read at each poll
+    (``modbus.jsonl`` decoded as the controller decodes it) against the object's front
+    in the controller's LAH1 frame (the truth, ``trace.parquet``), the object's speed
+    (the paper's tachometer) and its derivative."""
+    cfg = data.config
+    # the controller's LAH1 frame: its first beam is first_beam_m, at lah1_x_m on the plant
+    frame_origin_m = data.plan.geometry.lah1_x_m - cfg.sensors.lah1.first_beam_m
+    t_trace = data.trace["plant_time_s"]
+    front = data.trace[f"obj{object_index}_front_m"]
+    speed = data.trace[f"obj{object_index}_speed_m_s"]
+    times, edges, truth, truth_v, truth_a = [], [], [], [], []
+    h = TRUTH_DERIVATIVE_HALF_STEP_S
+    for at_s, r in station_readings(data):
+        times.append(at_s)
+        edges.append(r.lah1.leading_m if r.lah1 is not None else None)
+        truth.append(float(np.interp(at_s, t_trace, front)) - frame_origin_m)
+        truth_v.append(float(np.interp(at_s, t_trace, speed)))
+        ahead = float(np.interp(at_s + h, t_trace, speed))
+        behind = float(np.interp(at_s - h, t_trace, speed))
+        truth_a.append((ahead - behind) / (2.0 * h))
+    return reading_errors(
+        times_s=times,
+        edges_m=edges,
+        truth_m=truth,
+        truth_speed_m_s=truth_v,
+        truth_acceleration_m_s2=truth_a,
+        readings=readings,
+        from_s=from_s,
     )

@@ -27,7 +27,7 @@ from emulators.bl20.station import DoSlotSpec
 from rig.evaluate import analysis
 from rig.evaluate import metrics as m
 from rig.evaluate.loaded import RunData
-from rig.plan.scenario import PlatformIdentified, ProfileError
+from rig.plan.scenario import PlatformIdentified, ProfileError, SensorAccuracy
 
 # True slips shorter than this cannot show in 40 ms polls and are not counted as events.
 MIN_SLIP_EVENT_S = 0.04
@@ -120,6 +120,8 @@ class RunFacts:
     # the paper analyses the expectations ask for: by object, and by spring stiffness
     profiles: dict[int, ProfileFacts] = field(default_factory=dict)
     platforms: dict[float, PlatformFacts] = field(default_factory=dict)
+    # Table IV's reading errors, by object
+    accuracy: dict[int, analysis.ReadingErrors] = field(default_factory=dict)
 
     @property
     def cycle_times_s(self) -> list[float]:
@@ -172,6 +174,15 @@ class RunFacts:
                 for k, p in self.profiles.items()
             },
             "platforms": {str(k): _platform_json(p) for k, p in self.platforms.items()},
+            "accuracy": {
+                str(k): {
+                    "times_s": list(a.times_s),
+                    "position_error_m": list(a.position_m),
+                    "velocity_error_m_s": list(a.velocity_m_s),
+                    "acceleration_error_m_s2": list(a.acceleration_m_s2),
+                }
+                for k, a in self.accuracy.items()
+            },
         }
 
 
@@ -445,6 +456,17 @@ def paper_analyses(data: RunData) -> tuple[dict[int, ProfileFacts], dict[float, 
     return profiles, platforms
 
 
+def accuracy_analyses(data: RunData) -> dict[int, analysis.ReadingErrors]:
+    """Table IV's reading errors for each object a sensor_accuracy expectation names."""
+    out: dict[int, analysis.ReadingErrors] = {}
+    for e in data.plan.scenario.expect:
+        if isinstance(e, SensorAccuracy) and e.object not in out:
+            out[e.object] = analysis.sensor_accuracy(
+                data, object_index=e.object, readings=e.readings, from_s=e.from_s
+            )
+    return out
+
+
 def run_facts(data: RunData) -> RunFacts:
     t = data.trace["plant_time_s"]
     slips, false = slip_facts(data)
@@ -466,4 +488,5 @@ def run_facts(data: RunData) -> RunFacts:
         timing=timing(data),
         profiles=profiles,
         platforms=platforms,
+        accuracy=accuracy_analyses(data),
     )

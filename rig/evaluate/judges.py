@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from rig.evaluate import metrics as m
 from rig.evaluate.facts import RunFacts
 from rig.evaluate.measurements import Judgement, Measurement, count
@@ -24,6 +26,7 @@ from rig.plan.scenario import (
     RealTime,
     Recovery,
     SafeState,
+    SensorAccuracy,
     SensorFault,
     SlipDetected,
     TriggerError,
@@ -295,6 +298,83 @@ def platform_identified(e: PlatformIdentified, facts: RunFacts) -> Judgement:
     )
 
 
+def _absolute_statistics(
+    name: str,
+    unit: str,
+    errors: tuple[float | None, ...],
+    *,
+    mean_max: float | None,
+    std_max: float | None,
+) -> tuple[Measurement, ...]:
+    """Table IV's four figures of |error|: mean and (sample) standard deviation, judged
+    against their limits where given, max and min reported. A reading without an error
+    (None) leaves every figure unmeasured."""
+    if not errors or any(x is None for x in errors) or len(errors) < 2:
+        return (Measurement(name=f"{name}_mean", unit=unit, value=None, values=errors),)
+    magnitudes = np.abs(np.asarray(errors, dtype=float))
+    return (
+        Measurement(
+            name=f"{name}_mean",
+            unit=unit,
+            value=float(np.mean(magnitudes)),
+            high=mean_max,
+            values=errors,
+        ),
+        Measurement(
+            name=f"{name}_std", unit=unit, value=float(np.std(magnitudes, ddof=1)), high=std_max
+        ),
+        Measurement(name=f"{name}_max", unit=unit, value=float(np.max(magnitudes))),
+        Measurement(name=f"{name}_min", unit=unit, value=float(np.min(magnitudes))),
+    )
+
+
+def sensor_accuracy(e: SensorAccuracy, facts: RunFacts) -> Judgement:
+    """Table IV: the readings' absolute errors against the truth. The position's constant
+    offset (the mean signed error) is judged on its own and removed before its
+    statistics; velocity and acceleration are taken as they are."""
+    errors = facts.accuracy.get(e.object)
+    if errors is None or not errors.position_m:
+        return Judgement(
+            kind=e.kind,
+            measurements=(count("readings", 0, low=e.readings),),
+            why=e.why,
+            note=f"object {e.object}: no LAH1 reading of it",
+        )
+    offset = float(np.mean(errors.position_m))
+    centred = tuple(x - offset for x in errors.position_m)
+    return Judgement(
+        kind=e.kind,
+        measurements=(
+            count("readings", len(errors.position_m), low=e.readings),
+            Measurement(
+                name="position_offset", unit="m", value=abs(offset), high=e.position_offset_max_m
+            ),
+            *_absolute_statistics(
+                "position",
+                "m",
+                centred,
+                mean_max=e.position_mean_max_m,
+                std_max=e.position_std_max_m,
+            ),
+            *_absolute_statistics(
+                "velocity",
+                "m/s",
+                errors.velocity_m_s,
+                mean_max=e.velocity_mean_max_m_s,
+                std_max=e.velocity_std_max_m_s,
+            ),
+            *_absolute_statistics(
+                "acceleration",
+                "m/s2",
+                errors.acceleration_m_s2,
+                mean_max=e.acceleration_mean_max_m_s2,
+                std_max=e.acceleration_std_max_m_s2,
+            ),
+        ),
+        why=e.why,
+    )
+
+
 JUDGES: dict[str, Callable[[Any, RunFacts], Judgement]] = {
     "slip_detected": slip_detected,
     "no_false_slip_alarm": no_false_slip_alarm,
@@ -307,6 +387,7 @@ JUDGES: dict[str, Callable[[Any, RunFacts], Judgement]] = {
     "real_time": real_time,
     "profile_error": profile_error,
     "platform_identified": platform_identified,
+    "sensor_accuracy": sensor_accuracy,
 }
 
 

@@ -182,6 +182,27 @@ class PlatformIdentified(_Expect):
     tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.05
 
 
+class SensorAccuracy(_Expect):
+    """Table IV: the LAH1 readings the controller got of an object against the truth:
+    mean, standard deviation, max and min of the absolute position, velocity ((5) on the
+    edge) and acceleration ((5) on those velocities) errors over ``readings`` polls from
+    ``from_s``. The position statistics are taken once the constant offset (the mean
+    signed error: an edge's half beam, the chain's latency) is removed, and that offset
+    is judged on its own."""
+
+    kind: Literal["sensor_accuracy"]
+    object: int = 1
+    readings: int = Field(default=50, ge=3)
+    from_s: NonNegative = 0.0
+    position_offset_max_m: Positive
+    position_mean_max_m: Positive
+    position_std_max_m: Positive
+    velocity_mean_max_m_s: Positive | None = None
+    velocity_std_max_m_s: Positive | None = None
+    acceleration_mean_max_m_s2: Positive | None = None
+    acceleration_std_max_m_s2: Positive | None = None
+
+
 class RealTime(_Expect):
     kind: Literal["real_time"]
     max_plant_lag_s: PositiveS = 0.005
@@ -199,7 +220,8 @@ Expectation = Annotated[
     | SensorFault
     | RealTime
     | ProfileError
-    | PlatformIdentified,
+    | PlatformIdentified
+    | SensorAccuracy,
     Field(discriminator="kind"),
 ]
 
