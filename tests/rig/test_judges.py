@@ -42,6 +42,7 @@ from rig.plan.scenario import (
     RealTime,
     Recovery,
     SafeState,
+    SensorAccuracy,
     SensorFault,
     SlipDetected,
     TriggerError,
@@ -661,6 +662,12 @@ EXAMPLES: dict[str, Any] = {
     "real_time": RealTime(kind="real_time"),
     "profile_error": FIG4,
     "platform_identified": TABLE_V,
+    "sensor_accuracy": SensorAccuracy(
+        kind="sensor_accuracy",
+        position_offset_max_m=0.0125,
+        position_mean_max_m=0.0025,
+        position_std_max_m=0.0015,
+    ),
 }
 
 
