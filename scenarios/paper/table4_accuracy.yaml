@@ -33,17 +33,18 @@ expect:
     readings: 50
     from_s: 0.0
     position_offset_max_m: 0.0125
-    position_mean_max_m: 0.0025
-    position_std_max_m: 0.0015
+    position_mean_max_m: 0.00216
+    position_std_max_m: 0.00137
     velocity_mean_max_m_s: 0.125
     acceleration_mean_max_m_s2: 6.25
     why: >-
       The leading edge is the downstream-most blocked beam: the reading lies up to a
       pitch behind the front (2.5 mm on average), and the chain's latency (under 25 ms)
       carries it 0.4 m/s x 25 ms = 10 mm further behind at speed: an offset of at most
-      12.5 mm (seen 6.1 mm). Once it is removed, what is left is the quantization, half
-      a beam on average (2.5 mm; seen 1.5 mm), and the offset's growth with the speed
-      (std 1.5 mm; seen 1.1 mm). (5) on an edge quantized to d_x = 5 mm makes up to
+      12.5 mm (seen 6.1 mm). Once it is removed, the position's mean and std must lie
+      within 1.5 x Table IV's (mean 1.44 mm, std 0.91 mm: 2.16 and 1.37 mm; seen 1.47
+      and 1.13 mm): what is left is the quantization and the offset's growth with the
+      speed. (5) on an edge quantized to d_x = 5 mm makes up to
       2 d_x / T = 0.25 m/s of velocity noise, half of it on average (0.125 m/s; seen
       0.07 m/s); (5) once more on those velocities up to 2 x 0.25 m/s / T = 12.5 m/s2,
       half of it on average (seen 5.4 m/s2).
