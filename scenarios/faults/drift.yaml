@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # LAH1's leading-edge loop drifts by +0.5 mA/s (18.75 mm of apparent travel a second,
 # in range for 4 s). Electrically invisible until the signal leaves the range; the
 # controller compares the leading edge of an object riding C1 with where the LAV put the

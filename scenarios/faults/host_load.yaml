@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Example 3's line (scenarios/paper/example3_singulation.yaml, same plant) in real time
 # with one busy process beside the controller from 1 s to 10 s: on a 2-core host the
 # rig, the controller and the busy loop then share two cores, and the controller's polls,

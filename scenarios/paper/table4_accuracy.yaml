@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Table IV of Lee & Foong: the accuracy of what the controller reads. A rigid object on
 # C1, whose drive is stepped from rest to 0.4 m/s (the C1 drive runs the step in local
 # mode, as Example 1's programme: drive_local_speed), through the belt's first-order lag
