@@ -754,8 +754,12 @@ class DriveBus:
                 # TPDO2 is up to its event timer old (10 ms: 12 mm at 1.2 m/s), and its
                 # age varies from poll to poll.  Carry the position from its arrival to
                 # the instant asked for with the velocity actual, no further than the
-                # staleness limit (an older TPDO is a fault anyway).
-                age_s = min(max(now_s - position_at, 0.0), self._config.tpdo_timeout_s)
+                # staleness limit (an older TPDO is a fault anyway).  A position that
+                # arrived after that instant (during a slow Modbus read, whose middle
+                # is the poll's instant) is carried back to it: seen here 7 ms late at
+                # 0.46 m/s, 3 mm of belt ahead of the edges read.
+                limit_s = self._config.tpdo_timeout_s
+                age_s = min(max(now_s - position_at, -limit_s), limit_s)
                 position += velocity * age_s
         return DriveActuals(
             velocity_m_s=velocity,

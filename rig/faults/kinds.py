@@ -517,6 +517,9 @@ class PlantInputFault(FaultKind):
 class HostLoadFault(FaultKind):
     """``processes`` busy processes on the controller's host, each busy for ``duty`` of
     every 10 ms (1: a busy loop), at the controller's priority, until the fault's end.
+    With ``share_controller_cpu`` (default) they and the controller are pinned to one CPU
+    for that time, so that the controller's host is what is busy, not the rig standing
+    in for the line's hardware (rig/run/host_load.py).
 
     What it tests is the controller's host timing, so it means something only in real
     time: in virtual time the rig keeps every participant's time and a busy neighbour
@@ -527,10 +530,13 @@ class HostLoadFault(FaultKind):
     kind: Literal["host_load"]
     processes: int = Field(default=1, ge=1, le=8)
     duty: float = Field(default=1.0, gt=0.0, le=1.0)
+    share_controller_cpu: bool = True
 
     def apply(self, targets: FaultTargets, *, seed: int) -> Undo:
         port: HostLoadPort = targets.host
-        return port.start(processes=self.processes, duty=self.duty)
+        return port.start(
+            processes=self.processes, duty=self.duty, share_cpu=self.share_controller_cpu
+        )
 
 
 Fault = Annotated[

@@ -99,8 +99,9 @@ class DriveFaultTarget(Protocol):
 class HostLoadPort(Protocol):
     """Busy processes on the controller's host (rig/run/host_load.py)."""
 
-    def start(self, *, processes: int, duty: float) -> Undo:
-        """Start ``processes`` processes, each busy for ``duty`` of every 10 ms;
+    def start(self, *, processes: int, duty: float, share_cpu: bool = False) -> Undo:
+        """Start ``processes`` processes, each busy for ``duty`` of every 10 ms (with
+        ``share_cpu``, on the controller's CPU, the controller pinned to it too);
         returns what ends them."""
         ...
 

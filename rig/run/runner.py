@@ -336,12 +336,17 @@ class _Run:
         stack.push_async_callback(drives_host.close)
         if self.master is not None:
             self.master.wires = _RunWires(hub=self.hub, drives=drives_host, server=self.server)
-        self.host_load = BusyProcesses()
+        self.host_load = BusyProcesses(share_cpu_with=self._controller_pid)
         stack.callback(self.host_load.close)
         self.faults = self._fault_scheduler(port, {d.config.node_id: d for d in self.drives})
         self._trace = trace
         self._drives_host = drives_host
         await self._start_controller(stack, command)
+
+    def _controller_pid(self) -> int | None:
+        """The controller subprocess's PID once it is started (the host-load port's)."""
+        proc = getattr(self, "proc", None)
+        return None if proc is None else int(proc.pid)
 
     def _fault_scheduler(
         self, port: _PlantPort, drives: Mapping[int, Cia402Drive]

@@ -315,6 +315,12 @@ def test_position_is_carried_from_its_tpdo_to_the_instant_asked_for(bench: Bench
     assert far.position_received_m < at_now  # as received, not carried
     assert far.position_m - at_now <= 0.3 * 0.25 + 1e-9
     assert far.position_m - at_now == pytest.approx(0.3 * (0.25 - 0.05), abs=0.3 * 0.05)
+    # a poll instant before the TPDO's arrival (its middle of a slow Modbus read): the
+    # position is carried back to it
+    arrived = bench.bus.actuals(DriveRole.C1, now_s=now).position_received_at_s
+    assert arrived is not None
+    earlier = bench.bus.actuals(DriveRole.C1, now_s=arrived - 0.01)
+    assert earlier.position_m == pytest.approx(earlier.position_received_m - 0.3 * 0.01, abs=1e-9)
 
 
 class LeapingClock:

@@ -71,3 +71,39 @@ def test_a_dead_rig_leaves_no_busy_process_behind() -> None:
     while time.monotonic() < deadline and not all(_gone(pid) for pid in pids):
         time.sleep(0.05)
     assert all(_gone(pid) for pid in pids)
+
+
+def test_busy_processes_share_the_controllers_cpu_and_give_it_back() -> None:
+    # a stand-in controller with a second thread (the CAN notifier's place)
+    controller = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import threading, time\n"
+            "threading.Thread(target=time.sleep, args=(30,), daemon=True).start()\n"
+            "time.sleep(30)\n",
+        ]
+    )
+    busy = BusyProcesses(share_cpu_with=lambda: controller.pid)
+    try:
+        deadline = time.monotonic() + 10.0
+        while len(os.listdir(f"/proc/{controller.pid}/task")) < 2:
+            assert time.monotonic() < deadline, "the stand-in's thread did not start"
+            time.sleep(0.02)
+        before = os.sched_getaffinity(controller.pid)
+        end = busy.start(processes=2, duty=0.2, share_cpu=True)
+        cpu = {max(before)}
+        tids = [int(t) for t in os.listdir(f"/proc/{controller.pid}/task")]
+        assert all(os.sched_getaffinity(tid) == cpu for tid in tids)
+        assert all(os.sched_getaffinity(pid) == cpu for pid in busy.pids)
+        end()
+        assert all(os.sched_getaffinity(tid) == before for tid in tids)
+        # without share_cpu nothing is pinned
+        end = busy.start(processes=1, duty=0.2)
+        assert all(os.sched_getaffinity(pid) == before for pid in busy.pids)
+        assert os.sched_getaffinity(controller.pid) == before
+        end()
+    finally:
+        busy.close()
+        controller.kill()
+        controller.wait(timeout=10)
