@@ -13,15 +13,21 @@ drives by SDO at start-up, CiA 301 procedure: disable, map, enable):
 drive      PDO       mapped objects                                     transmission
 =========  ========  =================================================  ==============
 C1, C2     RPDO1     0x6040 controlword (16), 0x60FF target velocity    255, on request
-           TPDO1     0x6041 statusword (16), 0x606C velocity actual     255, event timer
-           TPDO2     0x6064 position actual (32)                        255, event timer
+           TPDO1     0x6041 statusword (16), 0x606C velocity actual     255, timer, inhibit
+           TPDO2     0x6064 position actual (32)                        255, timer, inhibit
 drum       RPDO1     0x6040 controlword (16), 0x607A target position    255, on request
            TPDO1     0x6041 statusword (16), 0x6064 position actual     255, event timer
+           TPDO2     not valid (COB-ID bit 31)                          -
 =========  ========  =================================================  ==============
 
 The object dictionary is built here in code (no EDS file to keep in step): it is the
 single declaration of that mapping.  The TPDOs carry an event timer because
-BaseNode402 otherwise falls back to SDO or times out (docs/hardware.md pitfalls).
+BaseNode402 otherwise falls back to SDO or times out (docs/hardware.md pitfalls).  The
+conveyors' TPDOs carry an inhibit time (``can.actuals_inhibit_time_ms``, 10 ms, the
+event timer): their actual values change at every drive cycle while a belt runs, so
+on change alone each would go out every cycle (500 frames/s per TPDO at a 2 ms cycle);
+the poll reads them once per 40 ms and carries the position over its age with the
+velocity, so one frame per 10 ms serves it as well, at a quarter of the bus load.
 
 The trigger (singulator): one new set-point of one finger pitch: a frame with target
 position += pitch and controlword 0x000F, then the same with 0x001F (bit 4 new
@@ -67,6 +73,7 @@ from typing import Any
 import can
 import canopen
 from canopen.objectdictionary import ObjectDictionary, ODRecord, ODVariable, datatypes
+from canopen.pdo.base import PDO_NOT_VALID
 from canopen.profiles.p402 import BaseNode402
 from canopen.sdo.client import SdoClient
 from canopen.sdo.constants import RESPONSE_ABORTED
@@ -267,15 +274,19 @@ def _pdo_records(
     cob_id: int,
     event_timer_ms: int,
     mapped: list[tuple[int, int, int]],
+    inhibit_100us: int = 0,
+    enabled: bool = True,
 ) -> None:
     com = ODRecord(f"PDO communication 0x{com_index:04X}", com_index)
     com.add_member(_var("Highest sub-index", com_index, 0, datatypes.UNSIGNED8, 5, access="ro"))
-    com.add_member(_var("COB-ID", com_index, 1, datatypes.UNSIGNED32, cob_id))
+    # bit 31 of the COB-ID: the PDO is not valid (CiA 301): the drive does not send it
+    valid_bit = 0 if enabled else PDO_NOT_VALID
+    com.add_member(_var("COB-ID", com_index, 1, datatypes.UNSIGNED32, cob_id | valid_bit))
     com.add_member(_var("Transmission type", com_index, 2, datatypes.UNSIGNED8, 255))
     if com_index >= 0x1800:
         # TPDOs only: RPDO communication records often stop at sub-index 2 (CiA 301
         # makes 3 and 5 optional there), and writing them aborts.
-        com.add_member(_var("Inhibit time", com_index, 3, datatypes.UNSIGNED16, 0))
+        com.add_member(_var("Inhibit time", com_index, 3, datatypes.UNSIGNED16, inhibit_100us))
         com.add_member(_var("Event timer", com_index, 5, datatypes.UNSIGNED16, event_timer_ms))
     od.add_object(com)
     mapping = ODRecord(f"PDO mapping 0x{map_index:04X}", map_index)
@@ -294,9 +305,17 @@ def _pdo_records(
 
 
 def build_object_dictionary(
-    *, role: DriveRole, node_id: int, event_timer_ms: int
+    *, role: DriveRole, node_id: int, event_timer_ms: int, actuals_inhibit_100us: int = 0
 ) -> ObjectDictionary:
-    """The object dictionary the controller assumes for one drive (mapping as above)."""
+    """The object dictionary the controller assumes for one drive (mapping as above).
+
+    ``actuals_inhibit_100us``: the inhibit time (0x1800+k:3, 100 us units) of the
+    conveyors' TPDOs, whose actual values change at every drive cycle while the belt
+    runs. The drum's TPDO1 has none: its statusword carries the set-point acknowledge
+    the runtime waits for (``can.trigger_ack_timeout_s``), and its position changes only
+    while the drum moves. The drum's TPDO2 (0x1801, which drives commonly have) is
+    declared not valid: the controller reads nothing from it.
+    """
     od = ObjectDictionary()  # type: ignore[no-untyped-call]
     od.node_id = node_id
     for name, index, dtype, default in (
@@ -332,16 +351,18 @@ def build_object_dictionary(
         cob_id=0x180 + node_id,
         event_timer_ms=event_timer_ms,
         mapped=[(0x6041, 0, 16), actual],
+        inhibit_100us=0 if drum else actuals_inhibit_100us,
     )
-    if not drum:
-        _pdo_records(
-            od,
-            com_index=0x1801,
-            map_index=0x1A01,
-            cob_id=0x280 + node_id,
-            event_timer_ms=event_timer_ms,
-            mapped=[(0x6064, 0, 32)],
-        )
+    _pdo_records(
+        od,
+        com_index=0x1801,
+        map_index=0x1A01,
+        cob_id=0x280 + node_id,
+        event_timer_ms=event_timer_ms,
+        mapped=[] if drum else [(0x6064, 0, 32)],
+        inhibit_100us=0 if drum else actuals_inhibit_100us,
+        enabled=not drum,
+    )
     return od
 
 
@@ -437,7 +458,10 @@ class DriveBus:
             (DriveRole.SINGULATOR, cfg.singulator_node_id),
         ):
             od = build_object_dictionary(
-                role=role, node_id=node_id, event_timer_ms=cfg.tpdo_event_timer_ms
+                role=role,
+                node_id=node_id,
+                event_timer_ms=cfg.tpdo_event_timer_ms,
+                actuals_inhibit_100us=round(cfg.actuals_inhibit_time_ms * 10),
             )
             node = BaseNode402(node_id, od)  # type: ignore[no-untyped-call]
             network.add_node(node)

@@ -207,6 +207,32 @@ def test_the_402_walk_matches_the_emulated_drives(emulated: tuple[DriveBus, HubH
     assert controlwords(1) == controlwords(3) == [0x0006, 0x0007, 0x000F]
 
 
+def test_conveyor_tpdos_keep_their_inhibit_time_and_the_drum_tpdo2_is_off(
+    emulated: tuple[DriveBus, HubHandle],
+) -> None:
+    # The controller writes a 10 ms inhibit time into the conveyors' TPDOs and declares
+    # the drum's TPDO2 not valid: with both belts running, each conveyor TPDO goes out
+    # about every 10 ms (not every 2 ms drive tick), and 0x283 not at all.
+    bus, hub = emulated
+    frames: list[CanFrame] = []
+    bus.start()
+    bus.command_speeds(c1_speed_m_s=0.3, c2_speed_m_s=0.46)
+    assert wait_for(
+        lambda: abs(bus.actuals(DriveRole.C2, now_s=time.monotonic()).velocity_m_s - 0.46) < 0.01
+    )
+    hub.call(lambda: hub.hub.add_tap(frames.append))
+    time.sleep(1.0)
+    window = list(frames)
+    span_s = window[-1].received_at_s - window[0].received_at_s
+    assert span_s >= 0.9
+    for cob_id in (0x181, 0x281, 0x182, 0x282):
+        stamps = [f.received_at_s for f in window if f.can_id == cob_id]
+        # one per 10 ms (the event timer sends it even when unchanged); 500/s without it
+        assert len(stamps) <= span_s / 0.010 + 3, hex(cob_id)
+        assert len(stamps) >= span_s / 0.010 * 0.5, hex(cob_id)
+    assert not [f for f in window if f.can_id == 0x283]
+
+
 def test_every_frame_is_counted_sent_and_taken_in() -> None:
     # The hub delivers each frame to every client but its sender: what the controller
     # takes in is what the other client sent; what it sends, the hub receives from it.
