@@ -232,6 +232,10 @@ def format_frame(*, can_id: int, extended: bool, data: bytes, at_s: float) -> by
     return f"< frame {id_text} {at_s:.6f} {data.hex().upper()} >".encode("ascii")
 
 
+MAX_BATCH_FRAMES = 256
+"""Most frames a batched client's batch gathers before it is written anyway."""
+
+
 class _Phase(Enum):
     AWAIT_OPEN = "await open"
     AWAIT_MODE = "await mode"
@@ -250,6 +254,10 @@ class _Client:
 
     ``frames_received`` and ``frames_written`` count the frames read from and written to
     its socket (virtual time's ledger, docs/virtual-time.md).
+
+    ``batched`` (virtual time, a watched client: :meth:`CanHub.batch_watched`): frames
+    are gathered in ``batch`` and written in one go by :meth:`flush_batch`, at the latest
+    when ``MAX_BATCH_FRAMES`` are gathered.
     """
 
     def __init__(self, *, name: str, writer: asyncio.StreamWriter) -> None:
@@ -260,21 +268,39 @@ class _Client:
         self.held_frames = 0
         self.joining = False
         self.watched = False  # counted for the time master (CanHub.watch)
+        self.batched = False
+        self.batch: list[bytes] = []
+        self.batch_frames = 0
         self.closed = False
         self.timed_out = False
         self.frames_received = 0
         self.frames_written = 0
 
     def write(self, payload: bytes, *, frame: bool = True) -> None:
-        """Write (or hold) one payload; ``frame``: it is a CAN frame (counted)."""
+        """Write (or hold, or batch) one payload; ``frame``: it is a CAN frame (counted)."""
         if self.closed:
             return
         if self.joining:
             self.held.append(payload)
             self.held_frames += frame
+        elif self.batched:
+            self.batch.append(payload)
+            self.batch_frames += frame
+            if len(self.batch) >= MAX_BATCH_FRAMES:
+                self.flush_batch()
         else:
             self.writer.write(payload)
             self.frames_written += frame
+
+    def flush_batch(self) -> None:
+        """Write the batched payloads (one write, one system call)."""
+        if self.closed or not self.batch:
+            self.batch, self.batch_frames = [], 0
+            return
+        batch, self.batch = self.batch, []
+        self.writer.write(b"".join(batch))
+        self.frames_written += self.batch_frames
+        self.batch_frames = 0
 
     def release(self) -> None:
         """Write what is held, unless the client is still joining."""
@@ -316,6 +342,7 @@ class CanHub:
         self._sequence = itertools.count()
         self._port = 0
         self._watch: Callable[[str], bool] | None = None
+        self._batch_watched = False
         self._known: dict[str, _Client] = {}  # every client ever connected (the ledger)
         self._wire_bitrate: int | None = None
         self._wire: collections.deque[CanFrame] = collections.deque()
@@ -368,8 +395,24 @@ class CanHub:
         :meth:`frames_received_from_watched`; virtual time's ledger)."""
         self._watch = predicate
 
+    def batch_watched(self) -> None:
+        """Batch the frames for every watched client that enters raw mode from now on:
+        gathered as they go onto the bus and written in one go at :meth:`flush_watched`
+        (virtual time: the controller's clock hands on no frame before its next grant,
+        and each frame carries its instant, so when its bytes are written in between
+        changes nothing it sees; one write per grant instead of one per frame)."""
+        self._batch_watched = True
+
+    def flush_watched(self) -> None:
+        """Write what is batched for the watched clients."""
+        for client in self._clients.values():
+            if client.batch:
+                client.flush_batch()
+                self._check_backlog(client)
+
     def watched_frames_written(self) -> int:
-        """Frames written so far to watched clients (those gone included)."""
+        """Frames written so far to watched clients (those gone included; frames still
+        batched not counted)."""
         return sum(c.frames_written for c in self._known.values() if c.watched)
 
     def frames_received_from(self, name: str) -> int:
@@ -560,6 +603,7 @@ class CanHub:
                 client.phase = _Phase.RAW
                 client.writer.write(b"< ok >")
                 client.watched = self._watch is not None and self._watch(client.name)
+                client.batched = client.watched and self._batch_watched
                 client.joining = True
                 asyncio.get_running_loop().call_later(self.config.join_settle_s, client.joined)
             elif verb == "echo" and not arguments:
@@ -667,15 +711,18 @@ class CanHub:
             if client.name == frame.sender or client.phase is not _Phase.RAW:
                 continue
             client.write(payload)
-            if client.backlog_bytes() > self.config.max_backlog_bytes:
-                self._protocol_error(
-                    f"client {client.name}: stopped reading ({client.backlog_bytes()} B)"
-                )
-                client.closed = True
-                self._clients.pop(client.name, None)
-                client.writer.transport.abort()
+            self._check_backlog(client)
         self.stats.frames_delivered += 1
         self._tap(frame)
+
+    def _check_backlog(self, client: _Client) -> None:
+        if client.backlog_bytes() > self.config.max_backlog_bytes:
+            self._protocol_error(
+                f"client {client.name}: stopped reading ({client.backlog_bytes()} B)"
+            )
+            client.closed = True
+            self._clients.pop(client.name, None)
+            client.writer.transport.abort()
 
     def _tap(self, frame: CanFrame) -> None:
         for tap in self._taps:

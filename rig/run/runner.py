@@ -134,6 +134,7 @@ class _RunWires:
         self.server = server
         self.internal = frozenset(hub.client_names)
         hub.watch(lambda name: name not in self.internal)
+        hub.batch_watched()
 
     def in_flight(self, counts: PeerCounts | None) -> str | None:
         hub = self.hub
@@ -156,6 +157,7 @@ class _RunWires:
         return traffic is not None and (traffic.sent_bytes > read_bytes or traffic.closed)
 
     def frames_written(self) -> int:
+        self.hub.flush_watched()
         return self.hub.watched_frames_written()
 
 

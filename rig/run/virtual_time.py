@@ -87,7 +87,8 @@ class Wires(Protocol):
         ...
 
     def frames_written(self) -> int:
-        """Frames written to the controller's socket so far."""
+        """Frames written to the controller's socket so far, after writing those held
+        for it (the master asks just before it sends a ``time`` or ``grant``)."""
         ...
 
 

@@ -76,6 +76,26 @@ def test_frames_sent_during_the_join_settle_time_are_delivered_late_not_lost(
     assert [m.data[0] for m in got] == list(range(20))
 
 
+def test_a_batched_watched_client_gets_its_frames_at_the_flush_in_order(hub: HubHandle) -> None:
+    # virtual time: the controller's frames are gathered and written at the next grant
+    with stock_bus(hub.port) as a:
+        hub.call(lambda: hub.hub.watch(lambda name: True))
+        hub.call(hub.hub.batch_watched)
+        with stock_bus(hub.port) as watched:
+            for seq in range(12):
+                a.send(can.Message(arbitration_id=0x181, data=[seq], is_extended_id=False))
+            deadline_s = time.monotonic() + 5.0
+            while hub.call(lambda: hub.hub.stats.frames_delivered) < 12:
+                assert time.monotonic() < deadline_s
+                time.sleep(0.01)
+            assert watched.recv(timeout=0.3) is None  # on the bus, not yet written
+            assert hub.call(hub.hub.watched_frames_written) == 0
+            hub.call(hub.hub.flush_watched)
+            assert hub.call(hub.hub.watched_frames_written) == 12
+            got = recv_all(watched, count=12, timeout_s=5.0)
+    assert [m.data[0] for m in got] == list(range(12))
+
+
 def test_echo_command_is_answered(hub: HubHandle) -> None:
     raw = RawClient(hub.port)
     try:
