@@ -24,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import math
 import os
 import shutil
 import signal
@@ -45,6 +46,7 @@ from emulators.canbus.asc_recorder import CanRecorder
 from emulators.canbus.cia402_drive import Cia402Drive, build_rig_drives
 from emulators.canbus.cia402_state_machine import State402
 from emulators.canbus.drive_host import DriveHost
+from emulators.canbus.drive_roster import RIG_DRIVES
 from emulators.canbus.hub import CanFrame, CanHub
 from rig.faults.scheduler import FaultScheduler, FaultTargets
 from rig.plan.plan import RunPlan
@@ -161,14 +163,37 @@ class _RunWires:
         return self.hub.watched_frames_written()
 
 
+DRIVE_OUTPUTS = tuple(
+    name
+    for drive in RIG_DRIVES
+    for name in (drive.axis.speed_output, drive.axis.position_output)
+    if name is not None
+)
+"""The plant outputs the drives read (every drive tick): read together, once per instant."""
+
+
 class _PlantPort:
     """The drives' view of the plant (emulators.canbus.drive_port.PlantPort) on the
-    locked plant; the plant stays at t = 0 until the run starts."""
+    locked plant; the plant stays at t = 0 until the run starts.
+
+    Two shortcuts, both exact for the plant FMU (its fmi2SetReal stores the value, its
+    outputs change only in a step): an input is written only when its value differs
+    from what this port last wrote (every drive commands its speed every tick, mostly
+    the same; :meth:`forget_inputs` when someone else may have written the inputs), and
+    the drives' outputs are read in one call per plant instant.
+    """
 
     def __init__(self, locked: LockedPlant) -> None:
         self.locked = locked
         # inputs held by a drive_local_speed fault: the drive's own command is ignored
         self.overrides: dict[str, float] = {}
+        self._written: dict[str, float] = {}
+        self._outputs: dict[str, float] = {}
+        self._outputs_at_s = math.nan
+
+    def forget_inputs(self) -> None:
+        """The plant's inputs may have been written by others: write the next ones."""
+        self._written.clear()
 
     def override(self, node_id: int, speed_m_s: float | None) -> None:
         name = {1: "c1_speed_cmd_m_s", 2: "c2_speed_cmd_m_s"}[node_id]
@@ -186,13 +211,22 @@ class _PlantPort:
         self._set(name, self.overrides.get(name, value))
 
     def _set(self, name: str, value: float) -> None:
+        if self._written.get(name) == value:
+            return  # the plant holds it already
+        self._written[name] = value
+        self._outputs_at_s = math.nan
         if self.locked.started:
             self.locked.set_inputs({name: value})
         else:
             self.locked.plant.set({name: value}, allow={"input"})
 
     def get_output(self, *, name: str) -> float:
-        return float(self.locked.plant.get([name])[name])
+        plant = self.locked.plant
+        if plant.time_s != self._outputs_at_s or name not in self._outputs:
+            names = DRIVE_OUTPUTS if name in DRIVE_OUTPUTS else (name,)
+            self._outputs = {k: float(v) for k, v in plant.get(names).items()}
+            self._outputs_at_s = plant.time_s
+        return self._outputs[name]
 
 
 def controller_command(config_path: Path) -> list[str]:
@@ -300,6 +334,7 @@ class _Run:
         await self.server.start()
         stack.push_async_callback(self.server.stop)
         port = _PlantPort(self.locked)
+        self._port = port
         self.drives = build_rig_drives(plant=port, clock=self.clock)
         drives_host = DriveHost(bus_url=self.hub.url, drives=self.drives, clock=self.clock)
         await drives_host.start()
@@ -316,6 +351,7 @@ class _Run:
     ) -> FaultScheduler:
         def set_plant_inputs(values: Mapping[str, Value]) -> None:
             self.locked.set_inputs(values)
+            port.forget_inputs()
 
         return FaultScheduler(
             self.plan.faults,
@@ -525,6 +561,7 @@ class _Run:
         self.faults.poll(plant_time_s)
         while self._walks and self._walks[0][0] <= plant_time_s:
             self.plant.set(self._walks.pop(0)[1], allow={"input"})
+            self._port.forget_inputs()
 
     async def _stop_controller(self) -> None:
         """SIGTERM the controller we started (by its PID), then SIGKILL if it lingers."""
