@@ -47,6 +47,7 @@ class DriveHost:
         self._ticker: asyncio.Task[None] | None = None
         self.tick_overruns = 0
         self.frames_taken = 0
+        self.next_tick_at_s = 0.0  # the loop time of the next tick
 
     @property
     def frames_sent(self) -> int:
@@ -93,6 +94,7 @@ class DriveHost:
                 self.tick_overruns += 1
                 next_at = loop.time()
                 delay_s = 0.0
+            self.next_tick_at_s = next_at
             await asyncio.sleep(delay_s)
 
     async def close(self) -> None:

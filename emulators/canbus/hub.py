@@ -232,8 +232,8 @@ def format_frame(*, can_id: int, extended: bool, data: bytes, at_s: float) -> by
     return f"< frame {id_text} {at_s:.6f} {data.hex().upper()} >".encode("ascii")
 
 
-MAX_BATCH_FRAMES = 256
-"""Most frames a batched client's batch gathers before it is written anyway."""
+WIRE_EPSILON_S = 1e-12
+"""A frame whose end lies this close after now is on the bus now (sums of floats)."""
 
 
 class _Phase(Enum):
@@ -256,8 +256,8 @@ class _Client:
     its socket (virtual time's ledger, docs/virtual-time.md).
 
     ``batched`` (virtual time, a watched client: :meth:`CanHub.batch_watched`): frames
-    are gathered in ``batch`` and written in one go by :meth:`flush_batch`, at the latest
-    when ``MAX_BATCH_FRAMES`` are gathered.
+    are gathered in ``batch`` with the instant they are on the bus and written in one go
+    by :meth:`flush_batch`, those on the bus by then.
     """
 
     def __init__(self, *, name: str, writer: asyncio.StreamWriter) -> None:
@@ -269,38 +269,41 @@ class _Client:
         self.joining = False
         self.watched = False  # counted for the time master (CanHub.watch)
         self.batched = False
-        self.batch: list[bytes] = []
-        self.batch_frames = 0
+        self.batch: collections.deque[tuple[float, bytes, bool]] = collections.deque()
         self.closed = False
         self.timed_out = False
         self.frames_received = 0
         self.frames_written = 0
 
-    def write(self, payload: bytes, *, frame: bool = True) -> None:
-        """Write (or hold, or batch) one payload; ``frame``: it is a CAN frame (counted)."""
+    def write(self, payload: bytes, *, frame: bool = True, at_s: float = -math.inf) -> None:
+        """Write (or hold, or batch) one payload; ``frame``: it is a CAN frame (counted);
+        ``at_s``: the instant it is on the bus (a batched client gets it from then)."""
         if self.closed:
             return
         if self.joining:
             self.held.append(payload)
             self.held_frames += frame
         elif self.batched:
-            self.batch.append(payload)
-            self.batch_frames += frame
-            if len(self.batch) >= MAX_BATCH_FRAMES:
-                self.flush_batch()
+            self.batch.append((at_s, payload, frame))
         else:
             self.writer.write(payload)
             self.frames_written += frame
 
-    def flush_batch(self) -> None:
-        """Write the batched payloads (one write, one system call)."""
-        if self.closed or not self.batch:
-            self.batch, self.batch_frames = [], 0
+    def flush_batch(self, *, up_to_s: float) -> None:
+        """Write the batched payloads on the bus by ``up_to_s``, in order, in one write."""
+        batch = self.batch
+        if self.closed:
+            batch.clear()
             return
-        batch, self.batch = self.batch, []
-        self.writer.write(b"".join(batch))
-        self.frames_written += self.batch_frames
-        self.batch_frames = 0
+        parts: list[bytes] = []
+        frames = 0
+        while batch and batch[0][0] <= up_to_s + WIRE_EPSILON_S:
+            _, payload, frame = batch.popleft()
+            parts.append(payload)
+            frames += frame
+        if parts:
+            self.writer.write(b"".join(parts))
+            self.frames_written += frames
 
     def release(self) -> None:
         """Write what is held, unless the client is still joining."""
@@ -396,18 +399,25 @@ class CanHub:
         self._watch = predicate
 
     def batch_watched(self) -> None:
-        """Batch the frames for every watched client that enters raw mode from now on:
-        gathered as they go onto the bus and written in one go at :meth:`flush_watched`
-        (virtual time: the controller's clock hands on no frame before its next grant,
-        and each frame carries its instant, so when its bytes are written in between
-        changes nothing it sees; one write per grant instead of one per frame)."""
+        """Batch the frames for every watched client that enters raw mode from now on
+        (virtual time, with :meth:`model_wire`): each is gathered with the instant its
+        last bit is on the bus and written at the first :meth:`flush_watched` at or
+        after that instant, many in one write. The controller's clock hands on no frame
+        before its next grant, before which the master flushes, and each frame carries
+        its instant, so when its bytes are written in between changes nothing it sees.
+
+        A frame whose only receivers are such clients (a drive's TPDO: the controller
+        alone listens) does not wait on the wire for its instant when no frame is ahead
+        of it: it is handed to the taps and gathered as it goes onto the wire, stamped
+        with its end (the loop need not wake at every frame's end)."""
         self._batch_watched = True
 
     def flush_watched(self) -> None:
-        """Write what is batched for the watched clients."""
-        for client in self._clients.values():
+        """Write what is batched for the watched clients and on the bus by now."""
+        now_s = self.clock.now_s()
+        for client in list(self._clients.values()):
             if client.batch:
-                client.flush_batch()
+                client.flush_batch(up_to_s=now_s)
                 self._check_backlog(client)
 
     def watched_frames_written(self) -> int:
@@ -453,7 +463,7 @@ class CanHub:
         payload = f"< error {CAN_ERR_BUSOFF:08X} {now_s:.6f} >".encode("ascii")
         for client in self._clients.values():
             if client.phase is _Phase.RAW:
-                client.write(payload)  # python-can hands it on as an error frame
+                client.write(payload, at_s=now_s)  # python-can: an error frame
         self._tap(error)
 
     async def close(self) -> None:
@@ -684,9 +694,26 @@ class CanHub:
         self._bus_free_at_s = start_s + frame_duration_s(
             dlc=len(frame.data), extended=frame.is_extended_id, bitrate=self._wire_bitrate
         )
-        self._wire.append(dataclasses.replace(frame, delivered_at_s=self._bus_free_at_s))
+        on_wire = dataclasses.replace(frame, delivered_at_s=self._bus_free_at_s)
+        if not self._wire and self._only_batched_receivers(frame.sender):
+            self._transmit(on_wire)  # gathered for its instant (batch_watched)
+            return
+        self._wire.append(on_wire)
         if self._wire_timer is None:
             self._arm_wire_timer()
+
+    def _only_batched_receivers(self, sender: str) -> bool:
+        """Every client but ``sender`` is a batched client in raw mode (and there is one)."""
+        if not self._batch_watched:
+            return False
+        receivers = 0
+        for client in self._clients.values():
+            if client.name == sender:
+                continue
+            if not client.batched or client.joining or client.phase is not _Phase.RAW:
+                return False
+            receivers += 1
+        return receivers > 0
 
     def _arm_wire_timer(self) -> None:
         self._wire_timer = None
@@ -696,7 +723,7 @@ class CanHub:
 
     def _wire_done(self) -> None:
         now_s = self.clock.now_s()
-        while self._wire and self._wire[0].delivered_at_s <= now_s + 1e-12:
+        while self._wire and self._wire[0].delivered_at_s <= now_s + WIRE_EPSILON_S:
             self._transmit(self._wire.popleft())
         self._arm_wire_timer()
 
@@ -710,7 +737,7 @@ class CanHub:
         for client in list(self._clients.values()):
             if client.name == frame.sender or client.phase is not _Phase.RAW:
                 continue
-            client.write(payload)
+            client.write(payload, at_s=frame.delivered_at_s)
             self._check_backlog(client)
         self.stats.frames_delivered += 1
         self._tap(frame)

@@ -73,7 +73,8 @@ CONTROLLER_START_TIMEOUT_S = 30.0
 CONTROLLER_STOP_TIMEOUT_S = 5.0
 HUNG_CONTROLLER_STOP_TIMEOUT_S = 1.0  # a controller that stopped asking for time
 # The plant ticker: truth record and input-filter feed between events (2 ms: a quarter
-# of the 20 Hz filter's time constant; events get their own exact rows).
+# of the 20 Hz filter's time constant; events get their own exact rows); the drives
+# tick at the same period (docs/canbus.md).
 TICK_S = 0.002
 # How often the ticker pushes the recorded lines to the OS: a run killed at any
 # instant loses at most this much of its interface record (a flush per line cost a
@@ -336,7 +337,9 @@ class _Run:
         port = _PlantPort(self.locked)
         self._port = port
         self.drives = build_rig_drives(plant=port, clock=self.clock)
-        drives_host = DriveHost(bus_url=self.hub.url, drives=self.drives, clock=self.clock)
+        drives_host = DriveHost(
+            bus_url=self.hub.url, drives=self.drives, clock=self.clock, tick_s=TICK_S
+        )
         await drives_host.start()
         stack.push_async_callback(drives_host.close)
         if self.master is not None:
@@ -498,7 +501,13 @@ class _Run:
         await asyncio.sleep(0.01)
 
     async def run(self, show: Progress) -> None:
-        """Plant time 0 now; tick to ``duration_s`` unless the controller exits first."""
+        """Plant time 0 now; tick to ``duration_s`` unless the controller exits first.
+
+        In virtual time plant time 0 is the drives' next tick: the plant ticker and the
+        drive ticker have the same period, so from then on they fall on the same
+        instants and the loop wakes once for both (half the wake-ups, one plant step)."""
+        if self.master is not None:
+            await asyncio.sleep(max(0.0, self._drives_host.next_tick_at_s - self.clock.now_s()))
         self.locked.start()
         self.info.state = "running"
         self.info.origin_clock_s = self.locked.origin_clock_s
