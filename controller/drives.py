@@ -23,11 +23,11 @@ drum       RPDO1     0x6040 controlword (16), 0x607A target position    255, on 
 The object dictionary is built here in code (no EDS file to keep in step): it is the
 single declaration of that mapping.  The TPDOs carry an event timer because
 BaseNode402 otherwise falls back to SDO or times out (docs/hardware.md pitfalls).  The
-conveyors' TPDOs carry an inhibit time (``can.actuals_inhibit_time_ms``, 10 ms, the
-event timer): their actual values change at every drive cycle while a belt runs, so
-on change alone each would go out every cycle (500 frames/s per TPDO at a 2 ms cycle);
-the poll reads them once per 40 ms and carries the position over its age with the
-velocity, so one frame per 10 ms serves it as well, at a quarter of the bus load.
+conveyors' TPDOs carry an inhibit time (``can.actuals_inhibit_time_ms``, 5 ms, half
+the event timer): their actual values change at every drive cycle while a belt runs,
+so on change alone each would go out every cycle (500 frames/s per TPDO at a 2 ms
+cycle); the poll reads them once per 40 ms and carries the position over its age with
+the velocity, so a frame every few ms serves it as well, at a third of the frames.
 
 The trigger (singulator): one new set-point of one finger pitch: a frame with target
 position += pitch and controlword 0x000F, then the same with 0x001F (bit 4 new
