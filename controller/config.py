@@ -279,7 +279,7 @@ class CanConfig(_Frozen):
     singulator_node_id: int = Field(default=3, ge=1, le=127)
     configure_pdos: bool = True
     tpdo_event_timer_ms: int = Field(default=10, ge=1, le=65535)
-    actuals_inhibit_time_ms: float = Field(default=5.0, ge=0.0, le=6553.5)
+    actuals_inhibit_time_ms: float = Field(default=8.0, ge=0.0, le=6553.5)
     heartbeat_producer_ms: int = Field(default=100, ge=1, le=65535)
     heartbeat_timeout_s: PositiveS = 0.5
     tpdo_timeout_s: PositiveS = 0.25

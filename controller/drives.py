@@ -23,7 +23,7 @@ drum       RPDO1     0x6040 controlword (16), 0x607A target position    255, on 
 The object dictionary is built here in code (no EDS file to keep in step): it is the
 single declaration of that mapping.  The TPDOs carry an event timer because
 BaseNode402 otherwise falls back to SDO or times out (docs/hardware.md pitfalls).  The
-conveyors' TPDOs carry an inhibit time (``can.actuals_inhibit_time_ms``, 5 ms, half
+conveyors' TPDOs carry an inhibit time (``can.actuals_inhibit_time_ms``, 8 ms, below
 the event timer): their actual values change at every drive cycle while a belt runs,
 so on change alone each would go out every cycle (500 frames/s per TPDO at a 2 ms
 cycle); the poll reads them once per 40 ms and carries the position over its age with

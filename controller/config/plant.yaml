@@ -97,7 +97,7 @@ can:
   singulator_node_id: 3
   configure_pdos: true
   tpdo_event_timer_ms: 10
-  actuals_inhibit_time_ms: 5     # conveyors' TPDO1/TPDO2 inhibit time: at most one per 5 ms (docs/controller.md)
+  actuals_inhibit_time_ms: 8     # conveyors' TPDO1/TPDO2 inhibit time: at most one per 8 ms (docs/controller.md)
   heartbeat_producer_ms: 100
   heartbeat_timeout_s: 0.5
   tpdo_timeout_s: 0.25           # TPDO1 older than this: the drive's actual values are stale

@@ -210,9 +210,9 @@ def test_the_402_walk_matches_the_emulated_drives(emulated: tuple[DriveBus, HubH
 def test_conveyor_tpdos_keep_their_inhibit_time_and_the_drum_tpdo2_is_off(
     emulated: tuple[DriveBus, HubHandle],
 ) -> None:
-    # The controller writes a 5 ms inhibit time into the conveyors' TPDOs and declares
+    # The controller writes an 8 ms inhibit time into the conveyors' TPDOs and declares
     # the drum's TPDO2 not valid: with both belts running, each conveyor TPDO goes out
-    # at the first 2 ms drive tick 5 ms after the last (not every tick), 0x283 never.
+    # every 8 ms (not every 2 ms drive tick), and 0x283 never.
     bus, hub = emulated
     frames: list[CanFrame] = []
     bus.start()
@@ -227,8 +227,8 @@ def test_conveyor_tpdos_keep_their_inhibit_time_and_the_drum_tpdo2_is_off(
     assert span_s >= 0.9
     for cob_id in (0x181, 0x281, 0x182, 0x282):
         stamps = [f.received_at_s for f in window if f.can_id == cob_id]
-        # at most one per 5 ms (about one per 6 ms); 500/s without it
-        assert len(stamps) <= span_s / 0.005 + 3, hex(cob_id)
+        # at most one per 8 ms; 500/s without it
+        assert len(stamps) <= span_s / 0.008 + 3, hex(cob_id)
         assert len(stamps) >= span_s / 0.010 * 0.5, hex(cob_id)  # the event timer's pace
     assert not [f for f in window if f.can_id == 0x283]
 
