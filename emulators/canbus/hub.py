@@ -232,6 +232,10 @@ def format_frame(*, can_id: int, extended: bool, data: bytes, at_s: float) -> by
     return f"< frame {id_text} {at_s:.6f} {data.hex().upper()} >".encode("ascii")
 
 
+WIRE_EPSILON_S = 1e-12
+"""A frame whose end lies this close after now is on the bus now (sums of floats)."""
+
+
 class _Phase(Enum):
     AWAIT_OPEN = "await open"
     AWAIT_MODE = "await mode"
@@ -250,6 +254,10 @@ class _Client:
 
     ``frames_received`` and ``frames_written`` count the frames read from and written to
     its socket (virtual time's ledger, docs/virtual-time.md).
+
+    ``batched`` (virtual time, a watched client: :meth:`CanHub.batch_watched`): frames
+    are gathered in ``batch`` with the instant they are on the bus and written in one go
+    by :meth:`flush_batch`, those on the bus by then.
     """
 
     def __init__(self, *, name: str, writer: asyncio.StreamWriter) -> None:
@@ -260,21 +268,42 @@ class _Client:
         self.held_frames = 0
         self.joining = False
         self.watched = False  # counted for the time master (CanHub.watch)
+        self.batched = False
+        self.batch: collections.deque[tuple[float, bytes, bool]] = collections.deque()
         self.closed = False
         self.timed_out = False
         self.frames_received = 0
         self.frames_written = 0
 
-    def write(self, payload: bytes, *, frame: bool = True) -> None:
-        """Write (or hold) one payload; ``frame``: it is a CAN frame (counted)."""
+    def write(self, payload: bytes, *, frame: bool = True, at_s: float = -math.inf) -> None:
+        """Write (or hold, or batch) one payload; ``frame``: it is a CAN frame (counted);
+        ``at_s``: the instant it is on the bus (a batched client gets it from then)."""
         if self.closed:
             return
         if self.joining:
             self.held.append(payload)
             self.held_frames += frame
+        elif self.batched:
+            self.batch.append((at_s, payload, frame))
         else:
             self.writer.write(payload)
             self.frames_written += frame
+
+    def flush_batch(self, *, up_to_s: float) -> None:
+        """Write the batched payloads on the bus by ``up_to_s``, in order, in one write."""
+        batch = self.batch
+        if self.closed:
+            batch.clear()
+            return
+        parts: list[bytes] = []
+        frames = 0
+        while batch and batch[0][0] <= up_to_s + WIRE_EPSILON_S:
+            _, payload, frame = batch.popleft()
+            parts.append(payload)
+            frames += frame
+        if parts:
+            self.writer.write(b"".join(parts))
+            self.frames_written += frames
 
     def release(self) -> None:
         """Write what is held, unless the client is still joining."""
@@ -316,6 +345,7 @@ class CanHub:
         self._sequence = itertools.count()
         self._port = 0
         self._watch: Callable[[str], bool] | None = None
+        self._batch_watched = False
         self._known: dict[str, _Client] = {}  # every client ever connected (the ledger)
         self._wire_bitrate: int | None = None
         self._wire: collections.deque[CanFrame] = collections.deque()
@@ -368,8 +398,31 @@ class CanHub:
         :meth:`frames_received_from_watched`; virtual time's ledger)."""
         self._watch = predicate
 
+    def batch_watched(self) -> None:
+        """Batch the frames for every watched client that enters raw mode from now on
+        (virtual time, with :meth:`model_wire`): each is gathered with the instant its
+        last bit is on the bus and written at the first :meth:`flush_watched` at or
+        after that instant, many in one write. The controller's clock hands on no frame
+        before its next grant, before which the master flushes, and each frame carries
+        its instant, so when its bytes are written in between changes nothing it sees.
+
+        A frame whose only receivers are such clients (a drive's TPDO: the controller
+        alone listens) does not wait on the wire for its instant when no frame is ahead
+        of it: it is handed to the taps and gathered as it goes onto the wire, stamped
+        with its end (the loop need not wake at every frame's end)."""
+        self._batch_watched = True
+
+    def flush_watched(self) -> None:
+        """Write what is batched for the watched clients and on the bus by now."""
+        now_s = self.clock.now_s()
+        for client in list(self._clients.values()):
+            if client.batch:
+                client.flush_batch(up_to_s=now_s)
+                self._check_backlog(client)
+
     def watched_frames_written(self) -> int:
-        """Frames written so far to watched clients (those gone included)."""
+        """Frames written so far to watched clients (those gone included; frames still
+        batched not counted)."""
         return sum(c.frames_written for c in self._known.values() if c.watched)
 
     def frames_received_from(self, name: str) -> int:
@@ -410,7 +463,7 @@ class CanHub:
         payload = f"< error {CAN_ERR_BUSOFF:08X} {now_s:.6f} >".encode("ascii")
         for client in self._clients.values():
             if client.phase is _Phase.RAW:
-                client.write(payload)  # python-can hands it on as an error frame
+                client.write(payload, at_s=now_s)  # python-can: an error frame
         self._tap(error)
 
     async def close(self) -> None:
@@ -560,6 +613,7 @@ class CanHub:
                 client.phase = _Phase.RAW
                 client.writer.write(b"< ok >")
                 client.watched = self._watch is not None and self._watch(client.name)
+                client.batched = client.watched and self._batch_watched
                 client.joining = True
                 asyncio.get_running_loop().call_later(self.config.join_settle_s, client.joined)
             elif verb == "echo" and not arguments:
@@ -640,9 +694,26 @@ class CanHub:
         self._bus_free_at_s = start_s + frame_duration_s(
             dlc=len(frame.data), extended=frame.is_extended_id, bitrate=self._wire_bitrate
         )
-        self._wire.append(dataclasses.replace(frame, delivered_at_s=self._bus_free_at_s))
+        on_wire = dataclasses.replace(frame, delivered_at_s=self._bus_free_at_s)
+        if not self._wire and self._only_batched_receivers(frame.sender):
+            self._transmit(on_wire)  # gathered for its instant (batch_watched)
+            return
+        self._wire.append(on_wire)
         if self._wire_timer is None:
             self._arm_wire_timer()
+
+    def _only_batched_receivers(self, sender: str) -> bool:
+        """Every client but ``sender`` is a batched client in raw mode (and there is one)."""
+        if not self._batch_watched:
+            return False
+        receivers = 0
+        for client in self._clients.values():
+            if client.name == sender:
+                continue
+            if not client.batched or client.joining or client.phase is not _Phase.RAW:
+                return False
+            receivers += 1
+        return receivers > 0
 
     def _arm_wire_timer(self) -> None:
         self._wire_timer = None
@@ -652,7 +723,7 @@ class CanHub:
 
     def _wire_done(self) -> None:
         now_s = self.clock.now_s()
-        while self._wire and self._wire[0].delivered_at_s <= now_s + 1e-12:
+        while self._wire and self._wire[0].delivered_at_s <= now_s + WIRE_EPSILON_S:
             self._transmit(self._wire.popleft())
         self._arm_wire_timer()
 
@@ -666,16 +737,19 @@ class CanHub:
         for client in list(self._clients.values()):
             if client.name == frame.sender or client.phase is not _Phase.RAW:
                 continue
-            client.write(payload)
-            if client.backlog_bytes() > self.config.max_backlog_bytes:
-                self._protocol_error(
-                    f"client {client.name}: stopped reading ({client.backlog_bytes()} B)"
-                )
-                client.closed = True
-                self._clients.pop(client.name, None)
-                client.writer.transport.abort()
+            client.write(payload, at_s=frame.delivered_at_s)
+            self._check_backlog(client)
         self.stats.frames_delivered += 1
         self._tap(frame)
+
+    def _check_backlog(self, client: _Client) -> None:
+        if client.backlog_bytes() > self.config.max_backlog_bytes:
+            self._protocol_error(
+                f"client {client.name}: stopped reading ({client.backlog_bytes()} B)"
+            )
+            client.closed = True
+            self._clients.pop(client.name, None)
+            client.writer.transport.abort()
 
     def _tap(self, frame: CanFrame) -> None:
         for tap in self._taps:
