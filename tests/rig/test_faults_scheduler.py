@@ -18,6 +18,7 @@ from emulators.canbus.cia402_drive import DriveFault
 from rig.faults.kinds import Fault
 from rig.faults.scheduler import FaultLogEntry, FaultScheduler
 from rig.faults.targets import FaultError, FaultTargets, Group
+from rig.run.host_load import BusyProcesses
 
 ADAPTER: TypeAdapter[Fault] = TypeAdapter(Fault)
 STEADY = {
@@ -259,6 +260,7 @@ def test_targets_are_built_as_the_runner_builds_them() -> None:
         set_plant_inputs=Inputs(),
         override_drive_speed=lambda node, speed: None,
         clock=station.clock,
+        host=BusyProcesses(),
         seed=7,
     )
     assert targets.groups == frozenset(Group)
