@@ -115,20 +115,30 @@ def trigger_error(e: TriggerError, facts: RunFacts) -> Judgement:
 
 def cycle_time(e: CycleTime, facts: RunFacts) -> Judgement:
     errors = [abs(c - e.target_s) for c in facts.cycle_times_s]
-    return Judgement(
-        kind=e.kind,
-        measurements=(
-            count("cycles", len(errors), low=1),
-            Measurement(
-                name="worst_abs_error",
-                unit="s",
-                value=max(errors, default=None),
-                high=e.max_error_s,
-                values=tuple(facts.cycle_times_s),
-            ),
-        ),
-        why=e.why,
+    worst = Measurement(
+        name="worst_abs_error",
+        unit="s",
+        value=max(errors, default=None),
+        high=e.max_error_s if e.lost_max == 0 else None,
+        values=tuple(facts.cycle_times_s),
     )
+    measurements = [count("cycles", len(errors), low=1), worst]
+    if e.lost_max > 0:
+        lost = [i for i, err in enumerate(errors) if err > e.max_error_s]
+        # a lost cycle regained is followed by a held one; the last cycle lost is not
+        unregained = [i for i in lost if i + 1 >= len(errors) or errors[i + 1] > e.max_error_s]
+        held = [err for err in errors if err <= e.max_error_s]
+        measurements += [
+            count("lost_cycles", len(lost), high=e.lost_max),
+            count("lost_not_regained", len(unregained), high=0),
+            Measurement(
+                name="worst_abs_error_held",
+                unit="s",
+                value=max(held, default=None),
+                high=e.max_error_s,
+            ),
+        ]
+    return Judgement(kind=e.kind, measurements=tuple(measurements), why=e.why)
 
 
 def all_presented(e: AllPresented, facts: RunFacts) -> Judgement:

@@ -136,9 +136,15 @@ class TriggerError(_Expect):
 
 
 class CycleTime(_Expect):
+    """Every cycle (presentation to presentation) within ``max_error_s`` of ``target_s``;
+    with ``lost_max`` > 0, up to that many cycles may be longer or shorter (birds beyond
+    the envelope cost a cycle each), and each of them must be followed by one within
+    it (the cycle regained)."""
+
     kind: Literal["cycle_time"]
     target_s: PositiveS
     max_error_s: PositiveS
+    lost_max: int = Field(default=0, ge=0)
 
 
 class AllPresented(_Expect):

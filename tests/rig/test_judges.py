@@ -308,6 +308,30 @@ def test_cycle_time_is_judged_against_the_expectations_target() -> None:
     assert judge(e, facts(presentations_at_s=(0.0, 2.0, 4.0), cycle_target_s=1.0)).passed
 
 
+def test_cycle_time_lets_a_lost_cycle_pass_only_when_the_next_is_held() -> None:
+    e = CycleTime(kind="cycle_time", target_s=1.0, max_error_s=0.1, lost_max=1)
+    # cycles 1.0, 1.6 (a bird beyond the envelope), 1.0: one lost, regained
+    j = judge(e, facts(presentations_at_s=(0.0, 1.0, 2.6, 3.6)))
+    assert j.passed
+    assert measured(j, "lost_cycles").value == 1
+    assert measured(j, "lost_not_regained").value == 0
+    assert measured(j, "worst_abs_error_held").value == pytest.approx(0.0)
+    # the controller that loses the next one too (1.6 then 0.5): not regained
+    wrong = judge(e, facts(presentations_at_s=(0.0, 1.0, 2.6, 3.1, 4.1)))
+    assert not wrong.passed
+    assert "lost_not_regained" in failing(wrong)
+    # two lost where one is allowed
+    two = judge(e, facts(presentations_at_s=(0.0, 1.6, 2.6, 4.2, 5.2)))
+    assert not two.passed
+    assert "lost_cycles" in failing(two)
+    # the last cycle lost: nothing shows the cycle regained
+    last = judge(e, facts(presentations_at_s=(0.0, 1.0, 2.6)))
+    assert not last.passed
+    assert "lost_not_regained" in failing(last)
+    # every cycle lost, one a hair: still judged against max_error, not passed
+    assert not judge(e, facts(presentations_at_s=(0.0, 1.6, 3.2))).passed
+
+
 # ---------------------------------------------------------------- all_presented
 
 

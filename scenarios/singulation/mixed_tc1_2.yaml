@@ -1,0 +1,84 @@
+# yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
+# Seven broilers of mixed length (0.22-0.30 m) at uneven front-to-front spacings (0.64-1.00
+# m), t_c = 1.2 s: each spacing inside the observable envelope for a cycle that starts at
+# the fastest speed the controller lets a bird arrive with (0.589..1.057 m,
+# docs/controller.md "Holding the cycle"). The envelope depends on the speed the last
+# cycle left C1 at: the 1.00 m spacing right after the 0.64 m one starts from a slowed belt,
+# beyond the envelope from v_min (0.789 m), and costs its cycle (1.36 s in virtual time).
+name: mixed_tc1_2
+description: Seven broilers of mixed length at uneven spacings inside the observable envelope, t_c = 1.2
+  s
+seed: 11
+duration_s: 13.0
+controller:
+  singulation:
+    cycle_s: 1.2
+plant:
+  surface: c1
+  c1:
+    tau_s: 0.25
+  c2:
+    tau_s: 0.25
+  objects:
+  - shape: broiler
+    height_m: 0.2
+    mass_kg: 2.0
+    mu_s: 0.6
+    mu_k: 0.5
+    length_m: 0.25
+    x0_m: 0.996
+  - shape: broiler
+    height_m: 0.2
+    mass_kg: 2.0
+    mu_s: 0.6
+    mu_k: 0.5
+    length_m: 0.22
+    gap_m: 0.45
+  - shape: broiler
+    height_m: 0.2
+    mass_kg: 2.0
+    mu_s: 0.6
+    mu_k: 0.5
+    length_m: 0.28
+    gap_m: 0.73
+  - shape: broiler
+    height_m: 0.2
+    mass_kg: 2.0
+    mu_s: 0.6
+    mu_k: 0.5
+    length_m: 0.24
+    gap_m: 0.36
+  - shape: broiler
+    height_m: 0.2
+    mass_kg: 2.0
+    mu_s: 0.6
+    mu_k: 0.5
+    length_m: 0.3
+    gap_m: 0.76
+  - shape: broiler
+    height_m: 0.2
+    mass_kg: 2.0
+    mu_s: 0.6
+    mu_k: 0.5
+    length_m: 0.23
+    gap_m: 0.5
+  - shape: broiler
+    height_m: 0.2
+    mass_kg: 2.0
+    mu_s: 0.6
+    mu_k: 0.5
+    length_m: 0.27
+    gap_m: 0.67
+expect:
+- kind: all_presented
+  count: 7
+- kind: cycle_time
+  target_s: 1.2
+  max_error_s: 0.12
+  lost_max: 1
+  why: >-
+      10 % of t_c, the bench's bound; one cycle may be lost where a far bird follows a close one
+      (the envelope from a slowed belt), and the next must be held
+- kind: trigger_error
+  p95_m: 0.005
+- kind: no_false_slip_alarm
