@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-# Units are SI or counts: "s", "m", "kg", "N s/m", "1" (a count or a ratio).
+# Units are SI or counts: "s", "m", "m/s", "m/s2", "kg", "N s/m", "1" (a count or a ratio).
 COUNT = "1"
 
 

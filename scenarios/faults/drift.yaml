@@ -6,7 +6,8 @@
 # drift is seen once its displacement exceeds the band (10 mm) plus the quantization of
 # both readings (5 mm LAH pitch, one poll of the belt's travel for the LAV: 12 mm at
 # 0.3 m/s, 40 mm at 1 m/s while law 14 closes a gap), at an object that is judged: here
-# the first broiler, whose LAV pass ends about 0.8 s after the drift's start. A drift that
+# the first broiler, whose LAV pass ends about 0.8 s after the drift's start, or the
+# second (the first's margin is a few mm: a poll's phase decides). A drift that
 # starts while an object is already past its judgement, or while the array is empty,
 # is seen at the next judged object, or read as slip first (docs/controller.md,
 # "Sensor checks", says which).
@@ -23,15 +24,16 @@ faults:
   - {kind: drift, signal: lah1_leading, rate_per_s: 0.5, at_s: 0.5, duration_s: 4.0}
 expect:
   - kind: sensor_fault
-    within_s: 1.6
+    within_s: 2.6
     why: >-
       the first broiler's LAV pass ends about 0.8 s after the drift's start, when the
-      drift has moved the edge 15 mm; its edge is beyond band + quantization from the
-      next polls on and reported after three implausible polls (120 ms): 1.05 s in
-      virtual time; the margin covers the poll phase and a slower belt (a wider LAV
-      interval needs more drift) before the object reaches E_D and is no longer judged
+      drift has moved the edge 15 mm, just about band + quantization: whether it is
+      reported there (1.05 s in virtual time, three implausible polls of 120 ms) or only
+      at the second broiler, 0.8 m behind (2.16 s, after the first was triggered with
+      its edge displaced), turns on a poll's phase; the limit covers the second
+      broiler, and a controller that never sees the drift fails it
   - kind: safe_state
-    within_s: 1.6
+    within_s: 2.6
     why: the safe state follows the implausible edge in the same poll
   - kind: no_false_slip_alarm
     why: >-
