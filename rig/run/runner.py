@@ -24,13 +24,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import gc
 import math
 import os
 import shutil
 import signal
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -747,4 +748,25 @@ def run_plan_blocking(
         return run_virtual(
             lambda master: run_plan(plan, out=out, progress=progress, command=command)
         )
-    return asyncio.run(run_plan(plan, out=out, progress=progress, command=command))
+    with _no_full_collections():
+        return asyncio.run(run_plan(plan, out=out, progress=progress, command=command))
+
+
+@contextlib.contextmanager
+def _no_full_collections() -> Iterator[None]:
+    """A real-time run without the long pauses of Python's cyclic garbage collector.
+
+    A process that has run other plans before (a FAT suite, pytest's scenario suite)
+    holds their objects, and a full collection scans them all. A real-time run here, the
+    fifth in its pytest process, had the gateway answer one request 190 ms late with no
+    fault on (then the controller's safe state before its fault, and a failed verdict);
+    a full collection is one pause that long. Everything alive at the start is collected
+    once and frozen (``gc.freeze``: never scanned again), so the collections during the
+    run see only what the run made; unfrozen at its end.
+    """
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
