@@ -37,6 +37,7 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from controller.config import PACKAGED_PLANT_CONFIG, load_config
+from controller.core import c1_decel_m_s2, sighting_delay_s
 from controller.singulation import blind_speed_m_s, observable_envelope, spacing_envelope
 
 HELD_FRACTION = 0.10  # a cycle is held when within 10 % of t_c (the bound)
@@ -59,8 +60,8 @@ def envelopes(cycle_s: float) -> Envelopes:
     cfg = load_config(PACKAGED_PLANT_CONFIG)
     sing = cfg.singulation
     sighting = sing.e_d_m - cfg.sensors.lav.x_m
-    delay = cfg.sensors.lav.latency_s + 2.0 * cfg.gateway.poll_period_s
-    decel = min(cfg.can.safe_stop_decel_m_s2, sing.mu * 9.80665)
+    delay = sighting_delay_s(cfg)  # the controller's own figures, as it uses them
+    decel = c1_decel_m_s2(cfg)
     e15 = spacing_envelope(
         cycle_s=cycle_s,
         tau_s=sing.tau_s,

@@ -171,6 +171,18 @@ def _make_detector(
     )
 
 
+def sighting_delay_s(config: ControllerConfig) -> float:
+    """From an object's front reaching the LAV to law (14) acting on it (s): the LAV's
+    latency, a poll (its onset is seen at the first poll after), and a poll more (the
+    LAV is read after the speed is chosen)."""
+    return config.sensors.lav.latency_s + 2.0 * config.gateway.poll_period_s
+
+
+def c1_decel_m_s2(config: ControllerConfig) -> float:
+    """C1's deceleration: its profile deceleration, within the friction limit."""
+    return min(config.can.safe_stop_decel_m_s2, config.singulation.mu * STANDARD_GRAVITY_M_S2)
+
+
 def _beam_m(beam: int | None, array: LineArrayConfig) -> float | None:
     """Position of a decoded beam on its array's axis (m), None for nothing blocked."""
     return None if beam is None else array.first_beam_m + (beam - 1) * array.pitch_m
@@ -918,7 +930,7 @@ class ControllerCore:
                     arrival_speed_m_s=self._follower_cap_m_s(target=target),
                     belt_speed_m_s=c1.velocity_m_s,
                     tau_s=sing.tau_s,
-                    decel_m_s2=self._decel_m_s2(),
+                    decel_m_s2=c1_decel_m_s2(self.config),
                     v_min_m_s=sing.v_min_m_s,
                 ),
             )
@@ -975,7 +987,7 @@ class ControllerCore:
         cycle off, the next one held) rather than the next one early."""
         sing = self.config.singulation
         follower = self._queue.behind(target)
-        distance, delay = sing.e_d_m - self.config.sensors.lav.x_m, self._sighting_delay_s()
+        distance, delay = sing.e_d_m - self.config.sensors.lav.x_m, sighting_delay_s(self.config)
         if follower is not None and not follower.triggered:
             distance, delay = max(0.0, target.offset_m - follower.offset_m), 0.0
         cap = blind_speed_m_s(
@@ -983,25 +995,12 @@ class ControllerCore:
             cycle_s=sing.cycle_s,
             sighting_m=distance,
             tau_s=sing.tau_s,
-            decel_m_s2=self._decel_m_s2(),
+            decel_m_s2=c1_decel_m_s2(self.config),
             v_min_m_s=sing.v_min_m_s,
             v_max_m_s=sing.v_max_m_s,
             sighting_delay_s=delay,
         )
         return sing.v_max_m_s if cap is None else cap
-
-    def _sighting_delay_s(self) -> float:
-        """From an object's front reaching the LAV to law (14) acting on it (s): the
-        LAV's latency, a poll (its onset is seen at the first poll after), and a poll
-        more (the LAV is read after the speed is chosen)."""
-        return self.config.sensors.lav.latency_s + 2.0 * self.config.gateway.poll_period_s
-
-    def _decel_m_s2(self) -> float:
-        """C1's deceleration: its profile deceleration, within the friction limit."""
-        return min(
-            self.config.can.safe_stop_decel_m_s2,
-            self.config.singulation.mu * STANDARD_GRAVITY_M_S2,
-        )
 
     def _blind_speed_m_s(self, *, now: float, events: list[dict[str, Any]]) -> float:
         """C1's command while no next object is known (controller/singulation.py,
@@ -1017,10 +1016,10 @@ class ControllerCore:
             cycle_s=sing.cycle_s,
             sighting_m=sing.e_d_m - self.config.sensors.lav.x_m,
             tau_s=sing.tau_s,
-            decel_m_s2=self._decel_m_s2(),
+            decel_m_s2=c1_decel_m_s2(self.config),
             v_min_m_s=sing.v_min_m_s,
             v_max_m_s=sing.v_max_m_s,
-            sighting_delay_s=self._sighting_delay_s(),
+            sighting_delay_s=sighting_delay_s(self.config),
         )
         if speed is not None:
             return speed
