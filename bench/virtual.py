@@ -5,9 +5,11 @@ seconds and real-time factor, and the whole suite's wall time.
 
 Goals (issue 10): Example 3's 11 s in at most 1.1 s of wall time (>= 10x; 20x the goal);
 the whole shipped suite in virtual time in under 30 s. The wall time of a run here is
-its run phase (``run.json`` ``wall_s``: plant time 0 to the end); the suite total is the
-whole of every run (set-up, the controller's start, evaluation and report included).
-Bounded: one run per scenario.
+its run phase (``run.json`` ``wall_s``: plant time 0 to the end), beside the CPU seconds
+the rig's process and the controller's spent in it (``cpu_s``: on a shared machine wall
+time moves with the load, CPU time much less) and the time master's grants and virtual
+instants; the suite total is the whole of every run (set-up, the controller's start,
+evaluation and report included). Bounded: one run per scenario.
 """
 
 from __future__ import annotations
@@ -35,9 +37,10 @@ def main() -> int:
     if args.only:
         plans = [p for p in plans if p.name in set(args.only)]
     print(
-        f"{'scenario':40s} {'plant s':>8s} {'run wall s':>10s} {'factor':>7s} "
-        f"{'whole s':>8s}  verdict"
+        f"{'scenario':28s} {'plant s':>7s} {'wall s':>6s} {'factor':>7s} {'rig cpu':>7s} "
+        f"{'ctl cpu':>7s} {'grants':>6s} {'instants':>8s} {'whole s':>7s}  verdict"
     )
+    nan = float("nan")
     started = time.monotonic()
     failed = []
     for plan in plans:
@@ -47,10 +50,13 @@ def main() -> int:
         verdict = "PASS" if outcome.passed else f"FAIL {outcome.error or ''}".strip()
         if not outcome.passed:
             failed.append(plan.name)
+        cpu = info.get("cpu_s") or {}
+        vt = info.get("virtual_time") or {}
         print(
-            f"{plan.name:40s} {plan.scenario.duration_s:8.1f} "
-            f"{(info.get('wall_s') or float('nan')):10.2f} "
-            f"{(factor or float('nan')):6.1f}x {outcome.wall_s:8.2f}  {verdict}",
+            f"{plan.name:28s} {plan.scenario.duration_s:7.1f} "
+            f"{(info.get('wall_s') or nan):6.2f} {(factor or nan):6.1f}x "
+            f"{cpu.get('rig', nan):7.2f} {cpu.get('controller', nan):7.2f} "
+            f"{vt.get('grants', 0):6d} {vt.get('instants', 0):8d} {outcome.wall_s:7.2f}  {verdict}",
             flush=True,
         )
     total_s = time.monotonic() - started

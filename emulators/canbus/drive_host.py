@@ -19,7 +19,7 @@ import canopen
 from common.clock import Clock
 from emulators.canbus.cia402_drive import Cia402Drive
 from emulators.canbus.cia402_state_machine import DriveError
-from emulators.canbus.hub import BusUrl
+from emulators.canbus.hub import BusUrl, CanHub
 
 log = logging.getLogger(__name__)
 
@@ -31,14 +31,25 @@ class DriveHost:
     given the loop, the notifier hands every frame over with ``call_soon_threadsafe``,
     so canopen's SDO server, the RPDO/NMT handlers and :meth:`Cia402Drive.tick` all run
     in the loop thread and never concurrently.
+
+    ``local``: join that hub in this process instead (:meth:`CanHub.attach_local`, the
+    hub served by this loop; virtual time): no socket and no thread, each frame for the
+    drives handed to the same listeners on the loop's next iteration.
     """
 
     def __init__(
-        self, *, bus_url: BusUrl, drives: Sequence[Cia402Drive], clock: Clock, tick_s: float = 0.002
+        self,
+        *,
+        bus_url: BusUrl,
+        drives: Sequence[Cia402Drive],
+        clock: Clock,
+        tick_s: float = 0.002,
+        local: CanHub | None = None,
     ) -> None:
         if not 0.0005 <= tick_s <= 0.05:
             raise DriveError(f"tick period must be within 0.5..50 ms, got {tick_s * 1000} ms")
         self.bus_url = bus_url
+        self.local = local
         self.drives = list(drives)
         self.clock = clock
         self.tick_s = tick_s
@@ -64,6 +75,19 @@ class DriveHost:
         Raises:
             DriveError: the bus cannot be reached or refuses the handshake.
         """
+        if self.local is not None:
+            self._join_local(self.local)
+        else:
+            await self._join()
+        network = self.network
+        assert network is not None
+        for drive in self.drives:
+            drive.attach(network)
+            drive.start()
+        self._ticker = asyncio.create_task(self._tick_forever(), name="cia402-ticker")
+        self._ticker.add_done_callback(_log_ticker_death)
+
+    async def _join(self) -> None:
         try:
             # The stock client connects and handshakes with blocking socket calls; off the
             # loop, so a hub served by this same loop can answer.
@@ -76,11 +100,19 @@ class DriveHost:
         # added last: a frame is counted once every other listener has had it
         self._notifier.add_listener(self._count_taken)
         network.notifier = self._notifier
-        for drive in self.drives:
-            drive.attach(network)
-            drive.start()
-        self._ticker = asyncio.create_task(self._tick_forever(), name="cia402-ticker")
-        self._ticker.add_done_callback(_log_ticker_death)
+
+    def _join_local(self, hub: CanHub) -> None:
+        def deliver(msg: can.Message) -> None:
+            # what a notifier on the loop does with each frame: every listener in turn
+            if self.network is None:
+                return  # closed meanwhile
+            for listener in self.network.listeners:
+                listener(msg)
+            self.frames_taken += 1  # counted once every listener has had it
+
+        self.network = _CountingNetwork(
+            hub.attach_local(name="drives (in-process)", on_message=deliver)
+        )
 
     async def _tick_forever(self) -> None:
         loop = asyncio.get_running_loop()

@@ -45,6 +45,7 @@ from enum import Enum
 from urllib.parse import urlsplit
 
 import can
+from can.interfaces.socketcand.socketcand import convert_ascii_message_to_can_message
 
 from common.clock import Clock
 from common.errors import RigError
@@ -323,6 +324,72 @@ class _Client:
         return self.writer.transport.get_write_buffer_size()
 
 
+class _LocalWriter:
+    """The write side of an in-process client (:meth:`CanHub.attach_local`): what the
+    hub writes is the socketcand byte stream a TCP client would read, parsed here by
+    python-can's own socketcand parser and handed to the client's callback on the next
+    loop iteration (as a notifier on the loop would), without a socket or a thread."""
+
+    def __init__(self, on_message: Callable[[can.Message], None]) -> None:
+        self.transport = self
+        self._on_message = on_message
+        self._loop = asyncio.get_running_loop()
+
+    def write(self, payload: bytes) -> None:
+        text = payload.decode("ascii")
+        start = text.find("<")
+        while start >= 0:
+            end = text.find(">", start)
+            message = _parse_socketcand(text[start : end + 1])
+            if message is not None:
+                self._loop.call_soon(self._on_message, message)
+            start = text.find("<", end)
+
+    def get_write_buffer_size(self) -> int:
+        return 0
+
+    def abort(self) -> None:
+        """Nothing to tear down: the client is closed by its flag."""
+
+    def close(self) -> None:
+        """Nothing to tear down: the client is closed by its flag."""
+
+
+class LocalBus(can.BusABC):
+    """A python-can bus joined to a :class:`CanHub` in the same loop (no socket, no
+    reader thread): :meth:`send` puts the frame on the hub at once, and frames for it
+    reach the callback given to :meth:`CanHub.attach_local` in the loop thread. Virtual
+    time uses it for the drives (docs/virtual-time.md): their frames then need no
+    round trip through the kernel and a thread, and the master waits for none."""
+
+    def __init__(self, hub: CanHub, client: _Client) -> None:
+        super().__init__(channel=hub.config.channel)
+        self._hub = hub
+        self._client = client
+        self.channel_info = f"in-process client {client.name} of the hub"
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        del timeout
+        if self._client.closed:
+            raise can.CanOperationError(f"{self._client.name}: the hub is closed")
+        self._hub.receive_local(self._client, msg)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        del timeout
+        return None, False  # frames come through the callback, not recv
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._hub.detach_local(self._client)
+
+
+def _parse_socketcand(text: str) -> can.Message | None:
+    """One ``< frame ... >`` or ``< error ... >`` as python-can's socketcand client
+    parses it (the same function, so an in-process client gets what a TCP one gets)."""
+    message: can.Message | None = convert_ascii_message_to_can_message(text)
+    return message
+
+
 class CanHub:
     """The bus. ``await start()``, then clients connect; ``await close()`` at the end.
 
@@ -383,6 +450,41 @@ class CanHub:
     def client_names(self) -> list[str]:
         """Names (``host:port``) of the clients connected now."""
         return list(self._clients)
+
+    def attach_local(self, *, name: str, on_message: Callable[[can.Message], None]) -> LocalBus:
+        """Join a client in this process and loop (:class:`LocalBus`): in raw mode at
+        once (its first frames held for ``join_settle_s``), never watched or batched;
+        ``on_message(msg)`` gets every frame for it on the loop iteration after the hub
+        writes it. Call from the hub's loop."""
+        if name in self._clients:
+            raise CanHubError(f"a client named {name!r} is connected already")
+        client = _Client(name=name, writer=_LocalWriter(on_message))  # type: ignore[arg-type]
+        client.phase = _Phase.RAW
+        # held for join_settle_s like a TCP client that has just entered raw mode: an
+        # in-process client needs no such pause, but with it a run's instants are those
+        # of the same run with the drives on a socket (results equal to the last bit)
+        client.joining = True
+        asyncio.get_running_loop().call_later(self.config.join_settle_s, client.joined)
+        self._clients[name] = client
+        self._known[name] = client
+        self.stats.clients_connected += 1
+        return LocalBus(self, client)
+
+    def receive_local(self, client: _Client, msg: can.Message) -> None:
+        """A frame sent by an in-process client: onto the bus as if read from a socket."""
+        if client.closed:
+            return
+        self._on_frame(
+            client,
+            can_id=msg.arbitration_id,
+            extended=msg.is_extended_id,
+            data=bytes(msg.data),
+            now_s=self.clock.now_s(),
+        )
+
+    def detach_local(self, client: _Client) -> None:
+        client.closed = True
+        self._clients.pop(client.name, None)
 
     def model_wire(self, *, bitrate: int) -> None:
         """Put every frame on the bus for its duration at ``bitrate`` (virtual time):

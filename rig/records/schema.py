@@ -353,6 +353,8 @@ class RunInfo:
     wall_s: float | None = None  # wall seconds of the run phase
     real_time_factor: float | None = None  # plant seconds per wall second of the run phase
     virtual_time: dict[str, int] = field(default_factory=dict)  # the time master's grants
+    # CPU seconds of the run phase: "rig" (this process) and "controller" (its process)
+    cpu_s: dict[str, float] = field(default_factory=dict)
     clock_epoch_offset_s: float | None = None
     origin_epoch_s: float | None = None
     provenance: dict[str, Any] = field(default_factory=dict)

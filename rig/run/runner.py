@@ -371,7 +371,12 @@ class _Run:
         self._port = port
         self.drives = build_rig_drives(plant=port, clock=self.clock)
         drives_host = DriveHost(
-            bus_url=self.hub.url, drives=self.drives, clock=self.clock, tick_s=TICK_S
+            bus_url=self.hub.url,
+            drives=self.drives,
+            clock=self.clock,
+            tick_s=TICK_S,
+            # virtual time: the drives join the hub in this process (no socket, no thread)
+            local=self.hub if self.master is not None else None,
         )
         await drives_host.start()
         stack.push_async_callback(drives_host.close)
@@ -568,6 +573,7 @@ class _Run:
             self.locked.run_ticker(stop, until_s=self.plan.scenario.duration_s)
         )
         started_wall_s = time.monotonic()
+        started_cpu = self._cpu_s()
         try:
             while not ticker.done():
                 if self.proc.returncode is not None:
@@ -593,16 +599,31 @@ class _Run:
                 self.locked.on_row = None
         show.end()
         wall_s = time.monotonic() - started_wall_s
+        self.info.cpu_s = {k: v - started_cpu.get(k, 0.0) for k, v in self._cpu_s().items()}
         self.info.wall_s = wall_s
         self.info.real_time_factor = self.plant.time_s / wall_s if wall_s > 0 else None
         if self.master is not None:
-            self.info.virtual_time = {"grants": self.master.grants}
+            self.info.virtual_time = {
+                "grants": self.master.grants,
+                "instants": self.master.instants,
+            }
         self.info.health = self.locked.health.summary()
         self.info.drive_tick_overruns = self._drives_host.tick_overruns
         self.info.hub = {
             "frames_delivered": self.hub.stats.frames_delivered,
             "frames_dropped": self.hub.stats.frames_dropped,
         }
+
+    def _cpu_s(self) -> dict[str, float]:
+        """CPU seconds (user + system) so far of the rig process (every thread) and of
+        the controller process (from /proc; absent where it cannot be read)."""
+        rig = os.times()
+        cpu_s = {"rig": rig.user + rig.system}
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rpartition(")")[2].split()
+            ticks = os.sysconf("SC_CLK_TCK")
+            cpu_s["controller"] = (int(fields[11]) + int(fields[12])) / ticks  # utime, stime
+        return cpu_s
 
     def _on_row(self, row: dict[str, Value]) -> None:
         plant_time_s = float(row["plant_time_s"])

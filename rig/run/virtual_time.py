@@ -126,6 +126,7 @@ class TimeMaster:
         self.peer: _Peer | None = None
         self.hang: str | None = None
         self.grants = 0
+        self.instants = 0  # the times virtual time moved on
         self.stopping = False  # the rig is stopping the controller
         self._holds: list[str] = []
         self._server: asyncio.Server | None = None
@@ -340,7 +341,9 @@ class _VirtualSelector(selectors.BaseSelector):
                     return self._inner.select(0)
                 at_s = master.next_instant(timeout)
                 if at_s < math.inf:
-                    master.now_s = max(master.now_s, at_s)
+                    if at_s > master.now_s:
+                        master.now_s = at_s
+                        master.instants += 1
                     return []
                 blocker = NOTHING_SCHEDULED  # only a thread or a process can wake us
             events = self._inner.select(WALL_POLL_S)
