@@ -143,13 +143,24 @@ def _local_node(*, node_id: int, eds_path: Path) -> Any:
 
 
 class _Tpdo:
-    """Transmission state of one TPDO, from the local OD (0x1800+k / 0x1A00+k)."""
+    """Transmission state of one TPDO, from the local OD (0x1800+k / 0x1A00+k).
+
+    ``slices``: each mapped object's (index, subindex, OD entry, first byte)
+    when every one of them lies on whole bytes (then :meth:`Cia402Drive._fill` writes
+    the bytes canopen's ``PdoVariable.set_data`` would, without its per-call lookups);
+    None when one does not (canopen's path then)."""
 
     def __init__(self, pdo_map: Any) -> None:
         self.map = pdo_map
         self.last_sent_at_s = -math.inf
         self.last_data: bytes | None = None
         self.sync_count = 0
+        self.slices: list[tuple[int, int, Any, int]] | None = []
+        for variable in pdo_map:
+            if variable.offset % 8 or variable.length % 8:
+                self.slices = None
+                break
+            self.slices.append((variable.index, variable.subindex, variable.od, variable.offset // 8))
 
 
 class Cia402Drive:
@@ -601,6 +612,26 @@ class Cia402Drive:
                 self._transmit(tpdo, now_s=now_s, data=data)
 
     def _fill(self, tpdo: _Tpdo) -> bytes:
+        """The TPDO's content now (also left in its map's ``data``, as canopen's fill
+        leaves it). For byte-aligned mappings it is built here: for each object the live
+        value this drive reports (:meth:`_on_sdo_read`, the node's only read callback)
+        encoded by its OD entry, or the node's stored data, put at its bytes, which is
+        what ``LocalNode.get_data`` and ``PdoVariable.set_data`` do (tests/canbus/
+        test_drive.py compares the two); once per tick per TPDO, canopen's own path cost
+        a third of a drive tick."""
+        slices = tpdo.slices
+        if slices is None or self.node._read_callbacks != [self._on_sdo_read]:
+            return self._fill_by_canopen(tpdo)
+        data = tpdo.map.data
+        for index, subindex, od, start in slices:
+            value = self._on_sdo_read(index=index, subindex=subindex, od=od)
+            raw = self.node.get_data(index, subindex) if value is None else od.encode_raw(value)
+            data[start : start + len(raw)] = raw
+        tpdo.map.update()  # what set_data ends with (a periodic task's data; none here)
+        return bytes(data)
+
+    def _fill_by_canopen(self, tpdo: _Tpdo) -> bytes:
+        """The TPDO's content through canopen's own calls (any mapping)."""
         for variable in tpdo.map:
             variable.set_data(self.node.get_data(variable.index, variable.subindex))
         return bytes(tpdo.map.data)

@@ -796,7 +796,15 @@ class CanHub:
         self._bus_free_at_s = start_s + frame_duration_s(
             dlc=len(frame.data), extended=frame.is_extended_id, bitrate=self._wire_bitrate
         )
-        on_wire = dataclasses.replace(frame, delivered_at_s=self._bus_free_at_s)
+        on_wire = CanFrame(  # dataclasses.replace, spelled out: it is once per frame
+            can_id=frame.can_id,
+            data=frame.data,
+            is_extended_id=frame.is_extended_id,
+            received_at_s=frame.received_at_s,
+            delivered_at_s=self._bus_free_at_s,
+            sender=frame.sender,
+            is_error_frame=frame.is_error_frame,
+        )
         if not self._wire and self._only_batched_receivers(frame.sender):
             self._transmit(on_wire)  # gathered for its instant (batch_watched)
             return

@@ -479,3 +479,45 @@ def test_a_target_in_the_frame_that_raises_the_set_point_bit_is_the_one_taken(
     position_mrad = struct.unpack("<i", bench.sdo_read(3, 0x6064)[4:8])[0]
     assert position_mrad == pytest.approx(1571, abs=10)  # POSITION_WINDOW
     assert bench.sdo_read(3, 0x2001)[4:8] == struct.pack("<I", 1)
+
+
+def test_the_tpdo_fill_gives_canopens_bytes_in_every_state(bench: Bench) -> None:
+    """Cia402Drive._fill builds byte-aligned TPDOs itself: at every tick of a sequence
+    through states, ramps, a halt, a trip and the singulator's moves, each TPDO's bytes
+    are those canopen's own fill (LocalNode.get_data, PdoVariable.set_data) gives."""
+    compared = 0
+    contents: set[bytes] = set()
+
+    def check() -> None:
+        nonlocal compared
+        for drive in bench.drives.values():
+            for tpdo in drive._tpdos:
+                assert tpdo.slices is not None  # the rig's mappings are byte-aligned
+                own = drive._fill(tpdo)
+                assert own == drive._fill_by_canopen(tpdo)
+                contents.add(own)
+                compared += 1
+
+    def run(duration_s: float) -> None:
+        for _ in range(round(duration_s / TICK_S)):
+            bench.run(TICK_S)
+            check()
+
+    check()
+    bench.start_nodes()
+    for node_id in (1, 2, 3):
+        bench.enable(node_id)
+    bench.notify(0x301, struct.pack("<i", 800))  # C1 800 mm/s
+    bench.notify(0x302, struct.pack("<i", -300))  # C2 backwards
+    run(0.3)
+    bench.notify(0x303, struct.pack("<i", 2_000))  # the drum's target position
+    bench.controlword(3, 0x1F)  # new set-point
+    run(0.2)
+    bench.controlword(1, 0x010F)  # halt C1
+    run(0.2)
+    bench.drives[2].inject_fault(DriveFault.OVERCURRENT_TRIP)
+    run(0.1)
+    bench.controlword(1, 0x02)  # quick stop
+    run(0.2)
+    assert compared > 2_000
+    assert len(contents) > 100  # the contents changed: not a comparison of zeros
