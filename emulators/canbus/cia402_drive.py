@@ -160,7 +160,9 @@ class _Tpdo:
             if variable.offset % 8 or variable.length % 8:
                 self.slices = None
                 break
-            self.slices.append((variable.index, variable.subindex, variable.od, variable.offset // 8))
+            self.slices.append(
+                (variable.index, variable.subindex, variable.od, variable.offset // 8)
+            )
 
 
 class Cia402Drive:

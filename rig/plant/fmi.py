@@ -14,17 +14,22 @@ import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
+    fmi2Boolean,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Integer,
+    fmi2Real,
+    fmi2ValueReference,
+    fmi2Warning,
 )
 
 from common.errors import RigError
@@ -89,6 +94,50 @@ def fmu_guid(fmu_path: Path) -> str:
     return str(read_model_description(str(fmu_path)).guid)
 
 
+class _Getter:
+    """One fmi2GetReal/Integer/Boolean for a fixed list of value references.
+
+    fmpy workaround (the one seam for it): fmpy's ``getReal`` builds two ctypes arrays
+    and a list at every call, and its ``_call`` looks the function up by name; the rig
+    reads the same ~50 names at every 2 ms row and every request, so here the arrays
+    are made once and the C function is called directly, its status checked as fmpy's
+    ``_call`` checks it (above warning: FMICallException). With an fmpy call logger
+    set, fmpy's own path is taken (it logs each call).
+    """
+
+    _C: ClassVar[dict[str, tuple[str, str, Any]]] = {
+        "Real": ("getReal", "fmi2GetReal", fmi2Real),
+        "Integer": ("getInteger", "fmi2GetInteger", fmi2Integer),
+        "Boolean": ("getBoolean", "fmi2GetBoolean", fmi2Boolean),
+    }
+
+    def __init__(self, fmu: Any, type_name: str, vrs: list[int], refs: list[_VarRef]) -> None:
+        self.method, self._c_name, c_type = self._C[type_name]
+        self.names = [r.name for r in refs]
+        self._fmu = fmu
+        self._vrs = list(vrs)
+        self._boolean = type_name == "Boolean"
+        self._vr_array = (fmi2ValueReference * len(vrs))(*vrs)
+        self._values = (c_type * len(vrs))()
+
+    def read(self) -> list[Value]:
+        fmu = self._fmu
+        if fmu.fmiCallLogger is not None:
+            values: list[Value] = getattr(fmu, self.method)(self._vrs)
+        else:
+            status = fmu._functions[self._c_name](
+                fmu.component, self._vr_array, len(self._vrs), self._values
+            )
+            if status > fmi2Warning:
+                raise FMICallException(function=self._c_name, status=status)
+            values = list(self._values)
+        if self._boolean:
+            # fmpy returns fmi2Boolean as the C int it is: a Boolean is a bool here
+            # (the truth trace stores it as one)
+            return [bool(v) for v in values]
+        return values
+
+
 class Plant:
     """One instance of the ConveyorPlant FMU, initialized and ready to step.
 
@@ -107,7 +156,7 @@ class Plant:
     ) -> None:
         self.fmu_path = Path(fmu_path)
         self._log = _LogBook()
-        self._get_plans: dict[tuple[str, ...], list[tuple[str, list[int], list[str]]]] = {}
+        self._get_plans: dict[tuple[str, ...], list[_Getter]] = {}
         description = read_model_description(str(self.fmu_path))
         self._vars: dict[str, _VarRef] = {
             v.name: _VarRef(v.name, v.type, v.valueReference, v.causality, v.unit)
@@ -184,23 +233,19 @@ class Plant:
             # ticker row and at every request.
             refs = self._refs(key)
             plan = [
-                (getter, [r.value_reference for r in chosen], [r.name for r in chosen])
-                for type_name, getter in (
-                    ("Real", "getReal"),
-                    ("Integer", "getInteger"),
-                    ("Boolean", "getBoolean"),
-                )
+                _Getter(self._fmu, type_name, [r.value_reference for r in chosen], chosen)
+                for type_name in ("Real", "Integer", "Boolean")
                 if (chosen := [r for r in refs if r.type == type_name])
             ]
             self._get_plans[key] = plan
         result: dict[str, Value] = {}
-        for getter, vrs, chosen_names in plan:
-            values = self._call(getter, vrs)
-            if getter == "getBoolean":
-                # fmpy returns fmi2Boolean as the C int it is: a Boolean is a bool here
-                # (the truth trace stores it as one)
-                values = [bool(v) for v in values]
-            result.update(zip(chosen_names, values, strict=True))
+        for getter in plan:
+            try:
+                values = getter.read()
+            except FMICallException as exc:
+                detail = self._log.last() or "no message from the FMU"
+                raise PlantError(f"{self.fmu_path.name}: {getter.method} failed: {detail}") from exc
+            result.update(zip(getter.names, values, strict=True))
         return {name: result[name] for name in key}
 
     def units(self, names: Iterable[str]) -> dict[str, str | None]:

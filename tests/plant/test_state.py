@@ -28,3 +28,33 @@ def test_snapshot_restore_replays_exactly(open_plant: Callable[..., Plant]) -> N
         assert plant.get(NAMES) == expected
     # the run slipped in that window, so the snapshot held the contact state too
     assert any(v["obj1_speed_m_s"] < v["c1_speed_m_s"] - 0.01 for v in first)
+
+
+def test_get_reads_what_fmpys_own_getters_read(open_plant: Callable[..., Plant]) -> None:
+    """Plant.get calls the FMU's getters itself (rig.plant.fmi._Getter, arrays made once):
+    every Real, Integer and Boolean variable reads what fmpy's getReal/getInteger/
+    getBoolean read, at every step of a run with a slip in it."""
+    setup = example1()
+    plant = open_plant(parameters=setup.parameters, inputs=setup.initial_inputs)
+    refs = list(plant._vars.values())
+    kinds = {r.type for r in refs}
+    assert {"Real", "Boolean"} <= kinds
+    names = [r.name for r in refs if r.type in ("Real", "Integer", "Boolean")]
+    fmu = plant._fmu
+    seen = set()
+    for step in range(200):
+        plant.step(0.01)
+        if step == 100:
+            plant.set({"c1_speed_cmd_m_s": 1.2})
+        got = plant.get(names)
+        for kind, read in (("Real", fmu.getReal), ("Integer", fmu.getInteger)):
+            chosen = [r for r in refs if r.type == kind]
+            if chosen:
+                own = [got[r.name] for r in chosen]
+                assert own == read([r.value_reference for r in chosen])
+        booleans = [r for r in refs if r.type == "Boolean"]
+        own_b = [got[r.name] for r in booleans]
+        assert own_b == [bool(v) for v in fmu.getBoolean([r.value_reference for r in booleans])]
+        assert all(type(v) is bool for v in own_b)
+        seen.add(tuple(own_b))
+    assert len(seen) > 1  # the Booleans changed during the run: not a comparison of constants
