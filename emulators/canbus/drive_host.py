@@ -11,7 +11,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import can
 import canopen
@@ -19,9 +20,25 @@ import canopen
 from common.clock import Clock
 from emulators.canbus.cia402_drive import Cia402Drive
 from emulators.canbus.cia402_state_machine import DriveError
-from emulators.canbus.hub import BusUrl
 
 log = logging.getLogger(__name__)
+
+
+class BusOpener(Protocol):
+    """What opens the drives' bus: the hub's :class:`~emulators.canbus.hub.BusUrl`, or an
+    :class:`~emulators.canbus.bus_attachment.AttachedBus` (any python-can interface)."""
+
+    def open_bus(self) -> can.BusABC: ...
+
+
+class FramePath(Protocol):
+    """The drives' send and receive path on a bus the rig does not host (faults, taps):
+    each frame goes on with ``go()`` now, later or never
+    (:class:`~emulators.canbus.bus_attachment.AttachedBus`)."""
+
+    def send(self, can_id: int, data: bytes, transmit: Callable[[], None]) -> None: ...
+
+    def receive(self, can_id: int, data: bytes, deliver: Callable[[], None]) -> None: ...
 
 
 class DriveHost:
@@ -34,11 +51,18 @@ class DriveHost:
     """
 
     def __init__(
-        self, *, bus_url: BusUrl, drives: Sequence[Cia402Drive], clock: Clock, tick_s: float = 0.002
+        self,
+        *,
+        bus_url: BusOpener,
+        drives: Sequence[Cia402Drive],
+        clock: Clock,
+        tick_s: float = 0.002,
+        path: FramePath | None = None,
     ) -> None:
         if not 0.0005 <= tick_s <= 0.05:
             raise DriveError(f"tick period must be within 0.5..50 ms, got {tick_s * 1000} ms")
         self.bus_url = bus_url
+        self.path = path  # None: the hub sees the frames (and holds the faults) itself
         self.drives = list(drives)
         self.clock = clock
         self.tick_s = tick_s
@@ -70,7 +94,7 @@ class DriveHost:
             bus = await asyncio.to_thread(self.bus_url.open_bus)
         except (OSError, can.CanError) as exc:
             raise DriveError(f"cannot join the CAN bus {self.bus_url}: {exc}") from exc
-        network = _CountingNetwork(bus)
+        network = _CountingNetwork(bus, path=self.path)
         self.network = network
         self._notifier = can.Notifier(bus, network.listeners, 0.1, loop=asyncio.get_running_loop())
         # added last: a frame is counted once every other listener has had it
@@ -125,15 +149,38 @@ class DriveHost:
 
 
 class _CountingNetwork(canopen.Network):
-    """A canopen network that counts the frames it sends."""
+    """A canopen network that counts the frames it sends and, with a ``path``, hands
+    every frame it sends and receives through it (both in the loop thread: the notifier
+    runs its listeners there)."""
 
-    def __init__(self, bus: can.BusABC) -> None:
+    def __init__(self, bus: can.BusABC, *, path: FramePath | None = None) -> None:
         super().__init__(bus)
         self.frames_sent = 0
+        self.path = path
 
     def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
-        super().send_message(can_id, data, remote)
-        self.frames_sent += 1
+        if self.path is None or remote:
+            super().send_message(can_id, data, remote)
+            self.frames_sent += 1
+            return
+        frame = bytes(data)
+
+        def transmit() -> None:
+            if self.bus is not None:  # not after the drives have left the bus
+                super(_CountingNetwork, self).send_message(can_id, frame, remote)
+                self.frames_sent += 1
+
+        self.path.send(can_id, frame, transmit)
+
+    def notify(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self.path is None:
+            super().notify(can_id, data, timestamp)
+            return
+        self.path.receive(
+            can_id,
+            bytes(data),
+            lambda: super(_CountingNetwork, self).notify(can_id, data, timestamp),
+        )
 
 
 def _log_ticker_death(task: asyncio.Task[None]) -> None:

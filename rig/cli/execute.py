@@ -13,6 +13,7 @@ from rig.evaluate.measurements import Judgement
 from rig.plan.plan import RunPlan
 from rig.report import text
 from rig.report.pages import RunSummary, write_run_report
+from rig.run.interfaces import RIG_DEFAULT, Interfaces
 from rig.run.runner import RunResult, run_plan_blocking
 
 
@@ -45,7 +46,9 @@ class Outcome:
         )
 
 
-def execute(plan: RunPlan, *, out: Path, progress: bool = True) -> Outcome:
+def execute(
+    plan: RunPlan, *, out: Path, progress: bool = True, interfaces: Interfaces = RIG_DEFAULT
+) -> Outcome:
     """Run, evaluate and report one plan. A RigError during the run ends in an Outcome
     with ``error`` set (its files still say what happened, and are judged as far as the
     run got)."""
@@ -53,7 +56,7 @@ def execute(plan: RunPlan, *, out: Path, progress: bool = True) -> Outcome:
     result: RunResult | None = None
     error: str | None = None
     try:
-        result = run_plan_blocking(plan, out=out, progress=progress)
+        result = run_plan_blocking(plan, out=out, progress=progress, interfaces=interfaces)
     except RigError as exc:
         error = str(exc)
     except KeyboardInterrupt:

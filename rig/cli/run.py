@@ -10,6 +10,7 @@ from typing import Any
 
 from common.errors import RigError
 from rig.cli.execute import execute, format_table
+from rig.cli.interfaces import add_interface_options, checked
 from rig.evaluate.evaluate import evaluate, write_metrics
 from rig.evaluate.loaded import RunNotStartedError
 from rig.plan.plan import RunPlan, load_plans
@@ -85,6 +86,7 @@ def register(subparsers: Any) -> None:
         help="only the variants whose name contains PATTERN (or matches it as a glob)",
     )
     _add_run_options(run)
+    add_interface_options(run)
     run.set_defaults(func=run_one)
     fat = subparsers.add_parser(
         "fat",
@@ -105,6 +107,7 @@ def register(subparsers: Any) -> None:
         "(e.g. -k modbus, -k 'drive_*'); the others are compiled, not run",
     )
     _add_run_options(fat)
+    add_interface_options(fat)
     fat.set_defaults(func=run_suite)
     report = subparsers.add_parser("report", help="rebuild report.html from recorded files")
     report.add_argument("folder", type=Path, help="a run folder or a suite folder")
@@ -145,10 +148,11 @@ def list_plans(plans: list[RunPlan]) -> int:
 
 def run_one(args: argparse.Namespace) -> int:
     plans = prepared(load_plans(args.scenario), args)
+    interfaces = checked(plans, args)
     if args.dry_run:
         return list_plans(plans)
     failed = 0
-    for plan in plans:
+    for plan, where in zip(plans, interfaces, strict=True):
         # one run: --out is its folder; variants: one sub-folder each
         if args.out is None:
             out = Path("out") / "runs" / plan.name
@@ -159,7 +163,7 @@ def run_one(args: argparse.Namespace) -> int:
             f"running {plan.name} ({duration_s:g} s, {plan.time.value} time) -> {out}",
             file=sys.stderr,
         )
-        outcome = execute(plan, out=out, progress=not args.no_progress)
+        outcome = execute(plan, out=out, progress=not args.no_progress, interfaces=where)
         print(format_table(outcome))
         if (out / "report.html").is_file():
             print(f"report: {out / 'report.html'}")
@@ -178,13 +182,16 @@ def scenario_files(suite: Path) -> list[Path]:
 
 def run_suite(args: argparse.Namespace) -> int:
     plans = prepared(compile_suite(args.suite), args)
+    interfaces = checked(plans, args)
     if args.dry_run:
         return list_plans(plans)
     args.out.mkdir(parents=True, exist_ok=True)
     summaries: list[RunSummary] = []
-    for i, plan in enumerate(plans, start=1):
+    for i, (plan, where) in enumerate(zip(plans, interfaces, strict=True), start=1):
         print(f"[{i}/{len(plans)}] {plan.name}", file=sys.stderr)
-        outcome = execute(plan, out=args.out / plan.name, progress=not args.no_progress)
+        outcome = execute(
+            plan, out=args.out / plan.name, progress=not args.no_progress, interfaces=where
+        )
         print(format_table(outcome))
         summaries.append(outcome.summary())
     write_junit(args.out / "junit.xml", summaries, suite=args.suite.name)

@@ -40,6 +40,7 @@ from rig.plan.scenario import (
 from rig.plan.yaml_source import Loc, YamlValidationError, dotted, error_path, line_of
 
 PLAN_FILE = "plan.json"
+EXTERNAL = "external"  # controller: external (the rig starts no controller)
 Value = float | int | bool
 # Where the controller's frame (LAH1 axis, metres) sits on the plant's x axis.
 PLANT_X_ORIGIN_M = 1.0
@@ -100,6 +101,11 @@ class RunPlan:
         if seed is None or seed == self.scenario.seed:
             return self
         return dataclasses.replace(self, scenario=self.scenario.model_copy(update={"seed": seed}))
+
+    @property
+    def external_controller(self) -> bool:
+        """Whether the scenario says ``controller: external`` (the rig starts none)."""
+        return self.scenario.controller == EXTERNAL
 
     @property
     def faults(self) -> tuple[Fault, ...]:
@@ -171,7 +177,7 @@ def load_plans(path: Path) -> list[RunPlan]:
     for source in load_scenario_sources(path):
         try:
             controller = controller_config(
-                source.scenario.controller, source=path, lines=source.lines
+                overrides_of(source.scenario), source=path, lines=source.lines
             )
             plan = compile_plan(source.scenario, scenario_path=path, controller=controller)
         except YamlValidationError as exc:
@@ -254,6 +260,11 @@ def _fmu_inputs(n_objects: int) -> frozenset[str]:
         for v in expand()
         if v.causality == "input" and not (v.group.startswith("obj{k}") and v.index >= n_objects)
     )
+
+
+def overrides_of(scenario: Scenario) -> Mapping[str, Any]:
+    """The scenario's ``controller:`` overrides (none for ``controller: external``)."""
+    return scenario.controller if isinstance(scenario.controller, dict) else {}
 
 
 def controller_config(

@@ -263,8 +263,10 @@ class Scenario(StrictModel):
     sensors: SensorsSpec = SensorsSpec()
     # a station YAML relative to the scenario file; None: emulators/bl20/stations/default.yaml
     station: str | None = None
-    # merged into the controller config the rig derives from controller/config/plant.yaml
-    controller: dict[str, Any] = Field(default_factory=dict)
+    # merged into the controller config the rig derives from controller/config/plant.yaml;
+    # or `external`: the rig starts no controller and waits for one at its interfaces
+    # (docs/fat.md; the command line's --controller wins)
+    controller: dict[str, Any] | Literal["external"] = Field(default_factory=dict)
     # plant inputs at t = 0 (conveyor commands come from the controller through the drives)
     inputs: dict[str, float | int | bool] = Field(default_factory=dict)
     faults: tuple[Fault, ...] = ()

@@ -45,11 +45,12 @@ from controller.config import ClockConfig, ClockKind, ControllerConfig, with_end
 from emulators.bl20.gateway import Bl20Gateway
 from emulators.bl20.modbus_server import Bl20ModbusServer
 from emulators.canbus.asc_recorder import CanRecorder
+from emulators.canbus.bus_attachment import AttachedBus, CanSpec
 from emulators.canbus.cia402_drive import Cia402Drive, build_rig_drives
 from emulators.canbus.cia402_state_machine import State402
 from emulators.canbus.drive_host import DriveHost
 from emulators.canbus.drive_roster import RIG_DRIVES
-from emulators.canbus.hub import CanFrame, CanHub
+from emulators.canbus.hub import CanFrame, CanHub, HubConfig
 from rig.faults.scheduler import FaultScheduler, FaultTargets
 from rig.plan.plan import RunPlan
 from rig.plan.scenario import TimeMode
@@ -60,7 +61,9 @@ from rig.records.canopen import controlword_cob_ids
 from rig.records.provenance import Provenance, provenance
 from rig.records.schema import CONTROLLER_CONNECTION, STOP_REQUESTED, RunInfo
 from rig.records.trace import ORIGIN_KEY, PROVENANCE_KEY, TraceRecorder
+from rig.run import external
 from rig.run.host_load import BusyProcesses
+from rig.run.interfaces import RIG_DEFAULT, Interfaces
 from rig.run.peers import peer_belongs_to
 from rig.run.progress import Progress
 from rig.run.taps import InterfaceTaps
@@ -110,9 +113,12 @@ def with_rig_endpoints(
     can_port: int,
     can_channel: str,
     time_service_port: int | None = None,
+    gateway_host: str = "127.0.0.1",
+    can: CanSpec | None = None,
 ) -> ControllerConfig:
-    """The same config pointed at the rig: the gateway on 127.0.0.1, CAN on the hub, and
-    (virtual time) the clock served by the rig's time service."""
+    """The same config pointed at the rig: the gateway on 127.0.0.1 (or
+    ``gateway_host``), CAN on the hub (or the python-can bus ``can``), and (virtual time)
+    the clock served by the rig's time service."""
     clock = (
         None
         if time_service_port is None
@@ -120,12 +126,12 @@ def with_rig_endpoints(
     )
     return with_endpoints(
         config,
-        gateway_host="127.0.0.1",
+        gateway_host=gateway_host,
         gateway_port=gateway_port,
-        can_interface="socketcand",
-        can_channel=can_channel,
-        can_bitrate=None,
-        can_options={"host": can_host, "port": can_port},
+        can_interface="socketcand" if can is None else can.interface,
+        can_channel=can_channel if can is None else can.channel,
+        can_bitrate=None if can is None else config.can.bitrate,
+        can_options={"host": can_host, "port": can_port} if can is None else dict(can.options),
         clock=clock,
     )
 
@@ -246,6 +252,11 @@ def controller_command(config_path: Path) -> list[str]:
     return [sys.executable, "-m", "rig.run.child", "--", *program]
 
 
+def _say(line: str) -> None:
+    """A line for the person at the rig (standard error, as the run's other messages)."""
+    print(line, file=sys.stderr, flush=True)
+
+
 def _wall_time(epoch_s: float | None = None) -> str:
     """An epoch instant (default: now) as local ISO 8601 with its UTC offset."""
     at = datetime.fromtimestamp(time.time() if epoch_s is None else epoch_s).astimezone()
@@ -275,8 +286,13 @@ class _Run:
         provenance: Provenance,
         epoch_offset_s: float,
         master: TimeMaster | None = None,
+        interfaces: Interfaces = RIG_DEFAULT,
     ) -> None:
         self.plan = plan
+        self.interfaces = interfaces
+        # --controller external: who the controller's connections are (None: the rig's
+        # own subprocess, told by its PID)
+        self.external: external.ControllerConnections | None = None
         self.provenance = provenance
         self.epoch_offset_s = epoch_offset_s  # epoch = rig clock + this
         self.master = master  # virtual time: the time master (None: real time)
@@ -342,23 +358,40 @@ class _Run:
         self.locked = LockedPlant(
             self.plant, clock=self.clock, tick_s=TICK_S, record=self.plan.truth_columns
         )
-        self.hub = CanHub(clock=self.clock)
+        self.hub = CanHub(
+            clock=self.clock,
+            config=HubConfig(host=self.interfaces.hub.host, port=self.interfaces.hub.port),
+        )
         if self.master is not None:
             self.hub.model_wire(
                 bitrate=self.plan.scenario.virtual_time.can_bitrate
                 or self.plan.controller.can.bitrate
                 or DEFAULT_CAN_BITRATE
             )
-        await self.hub.start()
-        stack.push_async_callback(self.hub.close)
-        self.hub.add_tap(can_asc)
-        self.hub.add_tap(self.taps.can_frame)
-        self.hub.add_tap(self._truth_at_drum_frame)
+        # --can: the drives on another python-can bus, their faults and record in their
+        # own send and receive path (emulators/canbus/bus_attachment.py); no hub then
+        self.attached = (
+            None
+            if self.interfaces.can is None
+            else AttachedBus(
+                spec=self.interfaces.can, clock=self.clock, bitrate=self.plan.controller.can.bitrate
+            )
+        )
+        bus = self.hub if self.attached is None else self.attached
+        if self.attached is None:
+            await self.hub.start()
+            stack.push_async_callback(self.hub.close)
+        else:
+            stack.callback(self.attached.close)
+        bus.add_tap(can_asc)
+        bus.add_tap(self.taps.can_frame)
+        bus.add_tap(self._truth_at_drum_frame)
         self.feed_now()
         self.server = Bl20ModbusServer(
             gateway=self.gateway,
             clock=self.clock,
-            port=0,
+            host=self.interfaces.gateway.host,
+            port=self.interfaces.gateway.port,
             before_request=self._before_request,
             recorder=self.taps.modbus_event,
             response_time_s=(
@@ -371,7 +404,11 @@ class _Run:
         self._port = port
         self.drives = build_rig_drives(plant=port, clock=self.clock)
         drives_host = DriveHost(
-            bus_url=self.hub.url, drives=self.drives, clock=self.clock, tick_s=TICK_S
+            bus_url=self.hub.url if self.attached is None else self.attached,
+            drives=self.drives,
+            clock=self.clock,
+            tick_s=TICK_S,
+            path=self.attached,
         )
         await drives_host.start()
         stack.push_async_callback(drives_host.close)
@@ -401,7 +438,7 @@ class _Run:
             targets=FaultTargets(
                 gateway=self.gateway,
                 protocol=self.server.faults,
-                hub=self.hub,
+                hub=self.hub if self.attached is None else self.attached,
                 drives=drives,
                 set_plant_inputs=set_plant_inputs,
                 get_plant_inputs=self.locked.read,
@@ -419,13 +456,18 @@ class _Run:
         config = with_rig_endpoints(
             self.plan.controller,
             gateway_port=self.server.port,
-            can_host=self.hub.url.host,
+            can_host=external.connect_host(self.interfaces.hub),
             can_port=self.hub.port,
             can_channel=self.hub.url.channel,
             time_service_port=self.master.port if self.master is not None else None,
+            gateway_host=external.connect_host(self.interfaces.gateway),
+            can=self.interfaces.can,
         )
         config_path = self.out / "controller.yaml"
         config_path.write_text(yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False))
+        if self.interfaces.external:
+            self._await_external(stack, config, config_path)
+            return
         log = stack.enter_context((self.out / "controller.log").open("wb"))
         argv = command(config_path)
         self.proc = await asyncio.create_subprocess_exec(
@@ -447,6 +489,40 @@ class _Run:
         self.info.controller_pid = self.proc.pid
         self.info.write(self.out)
 
+    def _await_external(
+        self, stack: contextlib.AsyncExitStack, config: ControllerConfig, config_path: Path
+    ) -> None:
+        """--controller external: start none; tell where to connect (rig/run/external.py)."""
+        station = self.plan.controller.station
+        self.external = external.ControllerConnections(
+            taps=self.taps,
+            input_register=station.input_start_register,
+            output_register=station.output_register,
+            gateway_host=external.connect_host(self.interfaces.gateway),
+            owned_by_rig=external.owned_by_this_process(self.server.port),
+        )
+        self.controller_clients = self.external.clients  # the same set, filled as found
+        self.taps.observers.append(self.external.observe)
+        self.operator_key = external.OperatorKey()
+        self.operator_key.open()
+        stack.callback(self.operator_key.close)
+        stack.push_async_callback(self._stop_external)
+        external.announce(
+            interfaces=self.interfaces, config=config, config_path=config_path, print_line=_say
+        )
+        self.taps.event(
+            "waiting_for_external_controller",
+            gateway=f"{config.gateway.host}:{config.gateway.port}",
+            can=str(self.interfaces.can or self.hub.url),
+        )
+        self.info.state = "waiting_for_controller"
+        self.info.write(self.out)
+
+    async def _stop_external(self) -> None:
+        """The run's end for a controller the rig did not start: nothing to signal;
+        what it does from here on is not judged (as a spawned one's shutdown)."""
+        self.taps.event(STOP_REQUESTED)
+
     # ---- the interfaces' hooks
 
     def _gateway_connected(self, client: str) -> None:
@@ -454,6 +530,8 @@ class _Run:
         the kernel's tables tell (/proc, several ms on a busy machine: on the loop it
         delayed the connection's first answer past an 8 ms request timeout, and every
         reconnect again). In virtual time, time stands still until it is known."""
+        if self.external is not None:
+            return  # told by its polls and writes (rig/run/external.py)
         loop = asyncio.get_running_loop()
         hold = (
             self.master.hold(f"looking up the owner of {client}")
@@ -510,6 +588,21 @@ class _Run:
     async def settle(self, show: Progress) -> None:
         """Hold the plant at t = 0 until the controller is up, then ``settle_s`` more.
         Raises RunError when the controller exits or does not come up in time."""
+        if self.external is not None:
+            why = await external.wait_for_start(
+                interfaces=self.interfaces,
+                connections=self.external,
+                drives_enabled=self._drives_not_enabled,
+                now_s=self.clock.now_s,
+                hold=self._hold,
+                show=show,
+                key=self.operator_key,
+                out=self.out,
+                print_line=_say,
+            )
+            self.taps.event("controller_up", by=why)
+            await self._settle_still(show)
+            return
         deadline_s = self.clock.now_s() + CONTROLLER_START_TIMEOUT_S
         while not self._controller_up():
             if self.clock.now_s() > deadline_s:
@@ -520,9 +613,15 @@ class _Run:
                 )
             await self._hold(show, "waiting for the controller")
         self.taps.event("controller_up")
+        await self._settle_still(show)
+
+    async def _settle_still(self, show: Progress) -> None:
         settle_until_s = self.clock.now_s() + self.plan.scenario.settle_s
         while self.clock.now_s() < settle_until_s:
             await self._hold(show, "settling")
+
+    def _drives_not_enabled(self) -> list[str]:
+        return [d.config.name for d in self.drives if d.state is not State402.OPERATION_ENABLED]
 
     def _controller_up(self) -> bool:
         if self.master is not None and self.master.hang is not None:
@@ -570,7 +669,7 @@ class _Run:
         started_wall_s = time.monotonic()
         try:
             while not ticker.done():
-                if self.proc.returncode is not None:
+                if self.external is None and self.proc.returncode is not None:
                     self.reason = f"controller exited early with code {self.proc.returncode}"
                     break
                 if self.master is not None and self.master.hang is not None:
@@ -599,9 +698,10 @@ class _Run:
             self.info.virtual_time = {"grants": self.master.grants}
         self.info.health = self.locked.health.summary()
         self.info.drive_tick_overruns = self._drives_host.tick_overruns
+        stats = self.hub.stats if self.attached is None else self.attached.stats
         self.info.hub = {
-            "frames_delivered": self.hub.stats.frames_delivered,
-            "frames_dropped": self.hub.stats.frames_dropped,
+            "frames_delivered": stats.frames_delivered,
+            "frames_dropped": stats.frames_dropped,
         }
 
     def _on_row(self, row: dict[str, Value]) -> None:
@@ -680,10 +780,16 @@ async def run_plan(
     clock: Clock | None = None,
     progress: bool = True,
     command: Callable[[Path], list[str]] = controller_command,
+    interfaces: Interfaces = RIG_DEFAULT,
 ) -> RunResult:
     """Run ``plan`` closed loop and write its files to ``out``. Evaluation is separate
     (:mod:`rig.evaluate`). Raises RunError (or another RigError) when the run cannot be
-    set up; run.json says how far it got in every case."""
+    set up; run.json says how far it got in every case. ``interfaces``: where the
+    gateway and the bus are and whether the rig starts the controller
+    (rig/run/interfaces.py)."""
+    external.refuse_virtual_time(
+        plan_name=plan.name, virtual=plan.time is TimeMode.VIRTUAL, interfaces=interfaces
+    )
     loop = asyncio.get_running_loop()
     master = loop.master if isinstance(loop, VirtualEventLoop) else None
     if (plan.time is TimeMode.VIRTUAL) != (master is not None):
@@ -707,6 +813,7 @@ async def run_plan(
         provenance=made,
         epoch_offset_s=epoch_offset_s,
         master=master,
+        interfaces=interfaces,
     )
     show = Progress(duration_s=plan.scenario.duration_s, enabled=progress)
     try:
@@ -741,15 +848,23 @@ def run_plan_blocking(
     out: Path,
     progress: bool = True,
     command: Callable[[Path], list[str]] = controller_command,
+    interfaces: Interfaces = RIG_DEFAULT,
 ) -> RunResult:
     """:func:`run_plan` on a loop of its own: a real-time one, or (``plan.time`` virtual)
     a :class:`~rig.run.virtual_time.VirtualEventLoop` whose time master is the rig."""
+    external.refuse_virtual_time(
+        plan_name=plan.name, virtual=plan.time is TimeMode.VIRTUAL, interfaces=interfaces
+    )
     if plan.time is TimeMode.VIRTUAL:
         return run_virtual(
-            lambda master: run_plan(plan, out=out, progress=progress, command=command)
+            lambda master: run_plan(
+                plan, out=out, progress=progress, command=command, interfaces=interfaces
+            )
         )
     with _no_full_collections():
-        return asyncio.run(run_plan(plan, out=out, progress=progress, command=command))
+        return asyncio.run(
+            run_plan(plan, out=out, progress=progress, command=command, interfaces=interfaces)
+        )
 
 
 @contextlib.contextmanager

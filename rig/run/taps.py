@@ -37,6 +37,9 @@ class InterfaceTaps:
         self.requests = 0
         # called with the peer of each new gateway connection (the runner asks whose)
         self.on_connect: Callable[[str], None] | None = None
+        # called with every Modbus record as it is written (an external controller's
+        # connections are told by their polls and writes: rig/run/external.py)
+        self.observers: list[Callable[[ModbusRecord], None]] = []
 
     def modbus_event(self, event: ModbusEvent) -> None:
         fields = dataclasses.asdict(event)
@@ -50,6 +53,8 @@ class InterfaceTaps:
             self.requests += 1
             self.writes_by_client[record.client] += record.writes
         self.writer.write(record)
+        for observer in self.observers:
+            observer(record)
         if record.kind == "connect" and self.on_connect is not None:
             self.on_connect(record.client)
 

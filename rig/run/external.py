@@ -1,0 +1,317 @@
+"""A controller the rig did not start (`hilrig run --controller external`, docs/fat.md).
+
+The rig starts the plant, the gateway and the drives, writes ``controller.yaml`` for
+its endpoints into the run folder, prints them, and waits for a controller to come up
+at its interfaces: a cabinet's industrial PC, a PLC, or ``singulator-controller`` started
+by hand. Everything it judges it takes from the interfaces, as always; what differs is
+how it knows which gateway connection is the controller's, since it holds no PID to ask
+the kernel about (rig/run/peers.py):
+
+**The controller's connection** (the station's one-writer rule, docs/gateway.md): the
+first connection that polls (reads the input image) and whose write of the output
+image the station accepts is the controller's. While it is open no other connection is
+the controller's: a second connection whose output write is accepted is a *foreign
+writer* (recorded as a ``foreign_writer`` event; on the default station, which gives
+the write permission to one connection, its writes are refused instead). When the
+controller's connection closes, the next connection from the same host that polls and
+writes is the controller's again (it reconnected). A connection the rig's own process
+holds (the ``foreign_writer`` fault's) is never the controller's.
+
+Virtual time does not apply: the rig cannot be the time master of a controller that
+does not speak its time service (docs/virtual-time.md), and refuses the combination.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import sys
+from collections.abc import Awaitable, Callable, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+from common.errors import RigError
+from controller.config import ControllerConfig, with_endpoints
+from emulators.canbus.bus_attachment import CanSpec
+from rig.records.schema import CONTROLLER_CONNECTION, ModbusRecord
+from rig.run.interfaces import Bind, Interfaces
+from rig.run.peers import peer_belongs_to
+from rig.run.progress import Progress
+
+FOREIGN_WRITER = "foreign_writer"  # a run event: detail client, the peer HOST:PORT
+CLOSING_KINDS = frozenset({"disconnect", "reset", "framing_error"})
+WILDCARD_HOSTS = frozenset({"", "0.0.0.0", "::"})
+
+
+class ExternalControllerError(RigError):
+    """The external controller did not come up, or the run's set-up refuses it."""
+
+
+def refuse_virtual_time(*, plan_name: str, virtual: bool, interfaces: Interfaces) -> None:
+    """Virtual time needs the rig as every participant's time master: refuse an external
+    controller and a CAN bus the rig does not host. Raises ExternalControllerError."""
+    if not virtual:
+        return
+    if interfaces.external:
+        raise ExternalControllerError(
+            f"{plan_name}: virtual time needs the rig as the controller's time master "
+            "(docs/virtual-time.md), which an external controller does not speak to; run "
+            "it with --time real"
+        )
+    if interfaces.can is not None:
+        raise ExternalControllerError(
+            f"{plan_name}: virtual time needs every CAN frame through the rig's hub; "
+            f"--can {interfaces.can} puts the drives on another bus: run it with --time real"
+        )
+
+
+def connect_host(bind: Bind) -> str:
+    """The address a controller connects to for a listener bound at ``bind``: the bind
+    address, or 127.0.0.1 for a wildcard (any address of this machine will do)."""
+    return "127.0.0.1" if bind.host in WILDCARD_HOSTS else bind.host
+
+
+def endpoint_config(
+    config: ControllerConfig,
+    *,
+    gateway: Bind,
+    gateway_port: int,
+    hub: Bind,
+    hub_port: int,
+    hub_channel: str,
+    can: CanSpec | None,
+) -> ControllerConfig:
+    """The controller's config pointed at this run's interfaces (its clock unchanged)."""
+    if can is None:
+        interface, channel = "socketcand", hub_channel
+        options: dict[str, str | int | float] = {"host": connect_host(hub), "port": hub_port}
+        bitrate = None
+    else:
+        interface, channel, options = can.interface, can.channel, dict(can.options)
+        bitrate = config.can.bitrate
+    return with_endpoints(
+        config,
+        gateway_host=connect_host(gateway),
+        gateway_port=gateway_port,
+        can_interface=interface,
+        can_channel=channel,
+        can_bitrate=bitrate,
+        can_options=options,
+    )
+
+
+class Taps(Protocol):
+    """The part of rig.run.taps.InterfaceTaps the tracker writes through."""
+
+    def event(self, kind: str, **detail: Any) -> None: ...
+
+
+class ControllerConnections:
+    """Which gateway connections are the external controller's (the rule above), fed
+    every Modbus record as it is written (:meth:`observe`)."""
+
+    def __init__(
+        self,
+        *,
+        taps: Taps,
+        input_register: int,
+        output_register: int,
+        gateway_host: str,
+        owned_by_rig: Callable[[str], bool | None],
+    ) -> None:
+        self.taps = taps
+        self.input_register = input_register
+        self.output_register = output_register
+        self.gateway_host = gateway_host
+        self.owned_by_rig = owned_by_rig
+        self.clients: set[str] = set()  # every connection found to be the controller's
+        self.foreign: set[str] = set()
+        self.polls = 0  # input-image reads on the controller's connections
+        self.host: str | None = None  # the controller's host (its first connection's)
+        self._open: str | None = None  # the controller's connection open now
+        self._polled: set[str] = set()  # connections that have read the input image
+
+    @property
+    def polled(self) -> bool:
+        """Whether any connection has polled the input image yet."""
+        return bool(self._polled)
+
+    def observe(self, record: ModbusRecord) -> None:
+        client = record.client
+        if record.kind in CLOSING_KINDS:
+            self._polled.discard(client)
+            if client == self._open:
+                self._open = None
+            return
+        if not record.is_request:
+            return
+        if record.reads_registers_at(self.input_register):
+            self._polled.add(client)
+            if client in self.clients:
+                self.polls += 1
+            return
+        if not (record.writes and record.response == "ok" and self._writes_outputs(record)):
+            return
+        if client in self.clients or client in self.foreign:
+            return
+        host = client.rpartition(":")[0]
+        if (
+            self._open is None
+            and client in self._polled
+            and (self.host is None or host == self.host)
+            and not self._rigs_own(client, host)
+        ):
+            self._open = client
+            self.host = host
+            self.clients.add(client)
+            self.taps.event(CONTROLLER_CONNECTION, client=client, by="first poll and write")
+            return
+        self.foreign.add(client)
+        self.taps.event(FOREIGN_WRITER, client=client, controller=self._open)
+
+    def _writes_outputs(self, record: ModbusRecord) -> bool:
+        address = record.write_address if record.write_address is not None else record.address
+        return address == self.output_register
+
+    def _rigs_own(self, client: str, host: str) -> bool:
+        # only a connection from this machine can be the rig's own (asked once per
+        # connection, when it first qualifies: a few ms of /proc)
+        if host not in ("127.0.0.1", "::1", self.gateway_host):
+            return False
+        return bool(self.owned_by_rig(client))
+
+
+def owned_by_this_process(server_port: int) -> Callable[[str], bool | None]:
+    """Whether a peer of the gateway is a socket of this (the rig's) process."""
+    pid = os.getpid()
+    return lambda peer: peer_belongs_to(pid, peer=peer, server_port=server_port)
+
+
+def announce(
+    *,
+    interfaces: Interfaces,
+    config: ControllerConfig,
+    config_path: Path,
+    print_line: Callable[[str], None],
+) -> None:
+    """Print where the controller is to connect, and how the run will start."""
+    gateway = config.gateway
+    can = config.can
+    if can.interface == "socketcand":
+        bus = (
+            f"socketcand {can.options.get('host')}:{can.options.get('port')} channel {can.channel}"
+        )
+    else:
+        bus = f"python-can {can.interface}:{can.channel} (the drives are on that bus)"
+    print_line("external controller: the rig starts none; point the controller at")
+    print_line(f"  gateway   Modbus TCP {gateway.host}:{gateway.port}, unit id {gateway.unit_id}")
+    print_line(
+        f"  CAN       {bus}, nodes C1={can.c1_node_id} C2={can.c2_node_id} "
+        f"drum={can.singulator_node_id}"
+    )
+    print_line(f"  config    {config_path}  (singulator-controller --config {config_path})")
+    if interfaces.start_after_s is not None:
+        start = f"the run starts {interfaces.start_after_s:g} s from now"
+    else:
+        start = "the run starts once it polls, writes its outputs and has enabled every drive"
+    tty = " (press Enter to start at once)" if _stdin_is_tty() else ""
+    wait_s = max(interfaces.wait_controller_s, interfaces.start_after_s or 0.0)
+    print_line(f"{start}{tty}; waiting at most {wait_s:g} s for it")
+
+
+def _stdin_is_tty() -> bool:
+    try:
+        return sys.stdin is not None and sys.stdin.isatty()
+    except (ValueError, OSError):
+        return False
+
+
+class OperatorKey:
+    """A key press on the terminal (Enter: the terminal is line-buffered) while the rig
+    waits; nothing when standard input is not a terminal."""
+
+    def __init__(self) -> None:
+        self.pressed = False
+        self._fd: int | None = None
+
+    def open(self) -> None:
+        if not _stdin_is_tty():
+            return
+        loop = asyncio.get_running_loop()
+        fd = sys.stdin.fileno()
+        try:
+            loop.add_reader(fd, self._read, fd)
+        except (NotImplementedError, ValueError, OSError):
+            return
+        self._fd = fd
+
+    def _read(self, fd: int) -> None:
+        with contextlib.suppress(OSError):
+            os.read(fd, 1024)
+        self.pressed = True
+
+    def close(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(RuntimeError, ValueError):
+                asyncio.get_running_loop().remove_reader(self._fd)
+            self._fd = None
+
+
+async def wait_for_start(
+    *,
+    interfaces: Interfaces,
+    connections: ControllerConnections,
+    drives_enabled: Callable[[], Sequence[str]],
+    now_s: Callable[[], float],
+    hold: Callable[[Progress, str], Awaitable[None]],
+    show: Progress,
+    key: OperatorKey,
+    out: Path,
+    print_line: Callable[[str], None],
+) -> str:
+    """Hold the plant at t = 0 until the run may start: the controller is up at the
+    interfaces (its first poll and accepted output write, every drive OPERATION
+    ENABLED), or the operator says so (``start_after_s`` passed, or a key press) and a
+    controller has polled. Returns what started it. Raises ExternalControllerError
+    after the stated wait, saying what was and was not seen."""
+    started_s = now_s()
+    wait_s = max(interfaces.wait_controller_s, interfaces.start_after_s or 0.0)
+    deadline_s = started_s + wait_s
+    told_no_poll = False
+    while True:
+        not_enabled = drives_enabled()
+        up = bool(connections.clients) and not not_enabled
+        if interfaces.start_after_s is not None:
+            operator = now_s() - started_s >= interfaces.start_after_s
+            why = f"--start-after {interfaces.start_after_s:g} s"
+        else:
+            operator = False
+            why = ""
+        if key.pressed:
+            operator, why = True, "the operator's key press"
+        if operator and connections.polled:
+            return why
+        if operator and not told_no_poll:
+            print_line("no controller has polled the gateway yet: waiting for one")
+            told_no_poll = True
+        if up and interfaces.start_after_s is None and not key.pressed:
+            return "the controller came up at the interfaces"
+        if now_s() > deadline_s:
+            raise ExternalControllerError(
+                f"no external controller came up within {wait_s:g} s "
+                f"(--wait-controller): {_seen(connections, not_enabled)}; the rig stopped "
+                f"without a run (its endpoints are in {out / 'controller.yaml'})"
+            )
+        await hold(show, "waiting for the external controller")
+
+
+def _seen(connections: ControllerConnections, not_enabled: Sequence[str]) -> str:
+    if not connections.polled and not connections.clients:
+        return "nothing polled the gateway"
+    parts = []
+    if not connections.clients:
+        parts.append("a client polled, but none wrote the output image")
+    if not_enabled:
+        parts.append(f"drives not OPERATION ENABLED: {', '.join(not_enabled)}")
+    return "; ".join(parts) or "up, but the operator did not start the run"
