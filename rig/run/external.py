@@ -10,12 +10,17 @@ the kernel about (rig/run/peers.py):
 **The controller's connection** (the station's one-writer rule, docs/gateway.md): the
 first connection that polls (reads the input image) and whose write of the output
 image the station accepts is the controller's. While it is open no other connection is
-the controller's: a second connection whose output write is accepted is a *foreign
-writer* (recorded as a ``foreign_writer`` event; on the default station, which gives
-the write permission to one connection, its writes are refused instead). When the
-controller's connection closes, the next connection from the same host that polls and
-writes is the controller's again (it reconnected). A connection the rig's own process
-holds (the ``foreign_writer`` fault's) is never the controller's.
+the controller's: a second connection that writes the output image is a *foreign
+writer* (recorded as a ``foreign_writer`` event, with whether the station accepted the
+write: the default station gives the write permission to one connection and refuses
+the others, exception 01). A connection that writes without having polled, or one from
+another host than the controller's first, is never the controller's. When the
+controller's connection closes, the next connection from the same host whose output
+write the station accepts is the controller's again: it reconnected (and may write its
+outputs before it polls again). From the interfaces alone that is all there is to
+go by: on the controller's host, the writer the station obeys is the controller. A
+connection the rig's own process holds (the ``foreign_writer`` fault's) is never the
+controller's.
 
 Virtual time does not apply: the rig cannot be the time master of a controller that
 does not speak its time service (docs/virtual-time.md), and refuses the combination.
@@ -27,6 +32,7 @@ import asyncio
 import contextlib
 import os
 import sys
+from collections import Counter
 from collections.abc import Awaitable, Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -127,10 +133,16 @@ class ControllerConnections:
         self.owned_by_rig = owned_by_rig
         self.clients: set[str] = set()  # every connection found to be the controller's
         self.foreign: set[str] = set()
-        self.polls = 0  # input-image reads on the controller's connections
         self.host: str | None = None  # the controller's host (its first connection's)
         self._open: str | None = None  # the controller's connection open now
-        self._polled: set[str] = set()  # connections that have read the input image
+        self._polled: set[str] = set()  # connections open now that have read the input image
+        self._reads: Counter[str] = Counter()  # input-image reads by connection
+
+    @property
+    def polls(self) -> int:
+        """Input-image reads on the controller's connections (those before it was known
+        included)."""
+        return sum(self._reads[c] for c in self.clients)
 
     @property
     def polled(self) -> bool:
@@ -148,27 +160,28 @@ class ControllerConnections:
             return
         if record.reads_registers_at(self.input_register):
             self._polled.add(client)
-            if client in self.clients:
-                self.polls += 1
+            self._reads[client] += 1
             return
-        if not (record.writes and record.response == "ok" and self._writes_outputs(record)):
+        if not (record.writes and self._writes_outputs(record)):
             return
         if client in self.clients or client in self.foreign:
             return
+        accepted = record.response == "ok"
         host = client.rpartition(":")[0]
-        if (
-            self._open is None
-            and client in self._polled
-            and (self.host is None or host == self.host)
-            and not self._rigs_own(client, host)
-        ):
+        if self._open is None and not accepted:
+            return  # refused, with no controller connection open: it may be one waiting
+        first = self.host is None and client in self._polled
+        # a reconnect may write its outputs (its safe state) before it polls again
+        again = host == self.host
+        if self._open is None and (first or again) and not self._rigs_own(client, host):
             self._open = client
             self.host = host
             self.clients.add(client)
             self.taps.event(CONTROLLER_CONNECTION, client=client, by="first poll and write")
             return
+        # a second writer: the station's one-writer rule decides whether it is obeyed
         self.foreign.add(client)
-        self.taps.event(FOREIGN_WRITER, client=client, controller=self._open)
+        self.taps.event(FOREIGN_WRITER, client=client, controller=self._open, accepted=accepted)
 
     def _writes_outputs(self, record: ModbusRecord) -> bool:
         address = record.write_address if record.write_address is not None else record.address
