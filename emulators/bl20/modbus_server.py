@@ -242,6 +242,8 @@ class Bl20ModbusServer:
             foreign_writer=self.start_foreign_writer,
         )
         self._foreign: set[asyncio.Task[None]] = set()
+        # the client names (``host:port``) of the foreign masters this server started
+        self.foreign_clients: set[str] = set()
         self._listener: _Bl20Listener | None = None
         self._connections: dict[int, Bl20FramingSeam] = {}
         self._ids = itertools.count(1)
@@ -344,6 +346,9 @@ class Bl20ModbusServer:
             reader, writer = await asyncio.open_connection(host, self.port)
         except OSError:
             return  # refused (offline, connection limit): it could not get in
+        local = writer.get_extra_info("sockname")
+        if isinstance(local, tuple):
+            self.foreign_clients.add(f"{local[0]}:{local[1]}")
         tid = 0
 
         async def request(pdu: bytes) -> None:

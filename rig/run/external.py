@@ -18,9 +18,9 @@ another host than the controller's first, is never the controller's. When the
 controller's connection closes, the next connection from the same host whose output
 write the station accepts is the controller's again: it reconnected (and may write its
 outputs before it polls again). From the interfaces alone that is all there is to
-go by: on the controller's host, the writer the station obeys is the controller. A
-connection the rig's own process holds (the ``foreign_writer`` fault's) is never the
-controller's.
+go by: on the controller's host, the writer the station obeys is the controller. The
+rig's own second master (the ``foreign_writer`` fault's, whose connection the gateway
+server knows) is never the controller's.
 
 Virtual time does not apply: the rig cannot be the time master of a controller that
 does not speak its time service (docs/virtual-time.md), and refuses the combination.
@@ -42,7 +42,6 @@ from controller.config import ControllerConfig, with_endpoints
 from emulators.canbus.bus_attachment import CanSpec
 from rig.records.schema import CONTROLLER_CONNECTION, ModbusRecord
 from rig.run.interfaces import Bind, Interfaces
-from rig.run.peers import peer_belongs_to
 from rig.run.progress import Progress
 
 FOREIGN_WRITER = "foreign_writer"  # a run event: detail client, the peer HOST:PORT
@@ -123,13 +122,11 @@ class ControllerConnections:
         taps: Taps,
         input_register: int,
         output_register: int,
-        gateway_host: str,
-        owned_by_rig: Callable[[str], bool | None],
+        owned_by_rig: Callable[[str], bool],
     ) -> None:
         self.taps = taps
         self.input_register = input_register
         self.output_register = output_register
-        self.gateway_host = gateway_host
         self.owned_by_rig = owned_by_rig
         self.clients: set[str] = set()  # every connection found to be the controller's
         self.foreign: set[str] = set()
@@ -173,7 +170,7 @@ class ControllerConnections:
         first = self.host is None and client in self._polled
         # a reconnect may write its outputs (its safe state) before it polls again
         again = host == self.host
-        if self._open is None and (first or again) and not self._rigs_own(client, host):
+        if self._open is None and (first or again) and not self._rigs_own(client):
             self._open = client
             self.host = host
             self.clients.add(client)
@@ -187,18 +184,8 @@ class ControllerConnections:
         address = record.write_address if record.write_address is not None else record.address
         return address == self.output_register
 
-    def _rigs_own(self, client: str, host: str) -> bool:
-        # only a connection from this machine can be the rig's own (asked once per
-        # connection, when it first qualifies: a few ms of /proc)
-        if host not in ("127.0.0.1", "::1", self.gateway_host):
-            return False
+    def _rigs_own(self, client: str) -> bool:
         return bool(self.owned_by_rig(client))
-
-
-def owned_by_this_process(server_port: int) -> Callable[[str], bool | None]:
-    """Whether a peer of the gateway is a socket of this (the rig's) process."""
-    pid = os.getpid()
-    return lambda peer: peer_belongs_to(pid, peer=peer, server_port=server_port)
 
 
 def announce(

@@ -498,8 +498,7 @@ class _Run:
             taps=self.taps,
             input_register=station.input_start_register,
             output_register=station.output_register,
-            gateway_host=external.connect_host(self.interfaces.gateway),
-            owned_by_rig=external.owned_by_this_process(self.server.port),
+            owned_by_rig=self.server.foreign_clients.__contains__,
         )
         self.controller_clients = self.external.clients  # the same set, filled as found
         self.taps.observers.append(self.external.observe)

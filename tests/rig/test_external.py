@@ -41,7 +41,6 @@ def _tracker(*, own: frozenset[str] = frozenset()) -> tuple[ControllerConnection
         taps=taps,
         input_register=INPUT,
         output_register=OUTPUT,
-        gateway_host="10.0.0.1",
         owned_by_rig=lambda peer: peer in own,
     )
     return tracker, taps
