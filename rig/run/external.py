@@ -174,7 +174,8 @@ class ControllerConnections:
             self._open = client
             self.host = host
             self.clients.add(client)
-            self.taps.event(CONTROLLER_CONNECTION, client=client, by="first poll and write")
+            by = "first poll and write" if first else "reconnect from its host"
+            self.taps.event(CONTROLLER_CONNECTION, client=client, by=by)
             return
         # a second writer: the station's one-writer rule decides whether it is obeyed
         self.foreign.add(client)

@@ -273,6 +273,7 @@ def _modbus(sock: socket.socket, tid: int, pdu: bytes) -> bytes:
     return sock.recv(length - 1)
 
 
+@pytest.mark.realtime
 def test_a_run_against_a_controller_started_by_hand_with_a_second_writer(
     tmp_path: Path, fmu_path: Path
 ) -> None:

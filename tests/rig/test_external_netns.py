@@ -96,6 +96,7 @@ def namespace() -> Iterator[Namespace]:
         assert _ip("link", "show", rig_if).returncode != 0
 
 
+@pytest.mark.realtime
 def test_example3_passes_against_a_controller_in_its_own_namespace(
     namespace: Namespace, fmu_path: Path, tmp_path: Path
 ) -> None:

@@ -16,6 +16,7 @@ import uuid
 from pathlib import Path
 
 import can
+import pytest
 
 from controller.clock import MonotonicClock
 from controller.config import load_config
@@ -33,6 +34,7 @@ from tests.rig.external_helpers import ROOT, WAITING
 SCENARIO = ROOT / "scenarios" / "real_time" / "example3_real_time.yaml"
 
 
+@pytest.mark.realtime
 def test_a_run_with_the_drives_and_the_controller_on_the_virtual_bus(
     tmp_path: Path, fmu_path: Path
 ) -> None:
