@@ -1,7 +1,13 @@
 """Whose connection is it? The gateway sees a TCP peer (``127.0.0.1:PORT``); the rig
 asks the kernel (Linux ``/proc``) which process holds the other end, so that what the
 rig judges as the controller's polls and writes are the controller's own, not those of
-a second client (an HMI, a test tool) on the same station."""
+a second client (an HMI, a test tool) on the same station.
+
+That needs the controller's PID: it holds only for the rig's own subprocess. A
+controller the rig did not start (``--controller external``, possibly on another host
+or in another network namespace, whose sockets this kernel table does not show) is told
+by the station's one-writer rule instead, from its polls and writes
+(rig/run/external.py)."""
 
 from __future__ import annotations
 

@@ -4,6 +4,7 @@ a controller started by hand on loopback beside a second writer."""
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import os
@@ -19,8 +20,15 @@ import pytest
 
 from rig.cli.main import main
 from rig.records.schema import ModbusRecord
-from rig.run.external import FOREIGN_WRITER, ControllerConnections
+from rig.run.external import (
+    FOREIGN_WRITER,
+    ControllerConnections,
+    ExternalControllerError,
+    OperatorKey,
+    wait_for_start,
+)
 from rig.run.interfaces import Bind, Interfaces, parse_bind
+from rig.run.progress import Progress
 from tests.rig.external_helpers import ROOT, end, env, json_lines, start_rig, wait_for_endpoints
 
 EXAMPLE3_REAL = ROOT / "scenarios" / "real_time" / "example3_real_time.yaml"
@@ -340,3 +348,86 @@ def test_a_run_against_a_controller_started_by_hand_with_a_second_writer(
     assert len(theirs) == 1
     assert theirs[0]["accepted"] is False
     assert theirs[0]["controller"] in {e["client"] for e in ours}
+
+
+# ------------------------------------------------------------ when the run starts
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.t_s = 0.0
+
+    def now_s(self) -> float:
+        return self.t_s
+
+
+def _start(
+    interfaces: Interfaces,
+    tracker: ControllerConnections,
+    *,
+    enabled_at_s: float = 0.0,
+    key_at_s: float | None = None,
+) -> tuple[str, float, list[str]]:
+    """wait_for_start on a clock that moves 0.1 s a hold; (why, when, printed lines)."""
+    clock = _Clock()
+    key = OperatorKey()
+    said: list[str] = []
+
+    async def hold(show: Progress, phase: str) -> None:
+        del show, phase
+        clock.t_s += 0.1
+        if key_at_s is not None and clock.t_s >= key_at_s:
+            key.pressed = True
+
+    async def go() -> str:
+        return await wait_for_start(
+            interfaces=interfaces,
+            connections=tracker,
+            drives_enabled=lambda: [] if clock.t_s >= enabled_at_s else ["c1"],
+            now_s=clock.now_s,
+            hold=hold,
+            show=Progress(duration_s=1.0, enabled=False),
+            key=key,
+            out=Path("RUN"),
+            print_line=said.append,
+        )
+
+    why = asyncio.run(go())
+    return why, clock.t_s, said
+
+
+def _up() -> ControllerConnections:
+    tracker, _ = _tracker()
+    tracker.observe(_poll("10.0.0.2:5000"))
+    tracker.observe(_write("10.0.0.2:5000"))
+    return tracker
+
+
+def test_the_run_starts_when_the_controller_is_up_or_when_the_operator_says() -> None:
+    why, at_s, _ = _start(Interfaces(external=True), _up(), enabled_at_s=0.45)
+    assert why == "the controller came up at the interfaces"
+    assert at_s == pytest.approx(0.5)  # the first look after every drive was enabled
+    # --start-after: not before its time, although the controller is up at once
+    why, at_s, _ = _start(Interfaces(external=True, start_after_s=2.0), _up())
+    assert why == "--start-after 2 s"
+    assert at_s == pytest.approx(2.0)
+    # a key press: at once, up or not
+    why, at_s, _ = _start(Interfaces(external=True), _up(), enabled_at_s=99.0, key_at_s=0.3)
+    assert why == "the operator's key press"
+    assert at_s == pytest.approx(0.3)
+
+
+def test_the_operator_cannot_start_a_run_nothing_polls() -> None:
+    tracker, _ = _tracker()
+    with pytest.raises(ExternalControllerError, match=r"within 3 s .*nothing polled") as err:
+        _start(Interfaces(external=True, wait_controller_s=3.0, start_after_s=1.0), tracker)
+    assert "RUN/controller.yaml" in str(err.value)
+
+
+def test_the_wait_says_what_it_saw() -> None:
+    tracker, _ = _tracker()
+    tracker.observe(_poll("10.0.0.2:5000"))  # it polls, but never writes
+    with pytest.raises(ExternalControllerError, match="a client polled, but none wrote"):
+        _start(Interfaces(external=True, wait_controller_s=1.0), tracker)
+    with pytest.raises(ExternalControllerError, match="drives not OPERATION ENABLED: c1"):
+        _start(Interfaces(external=True, wait_controller_s=1.0), _up(), enabled_at_s=99.0)
