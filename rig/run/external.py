@@ -55,7 +55,15 @@ class ExternalControllerError(RigError):
 
 def refuse_virtual_time(*, plan_name: str, virtual: bool, interfaces: Interfaces) -> None:
     """Virtual time needs the rig as every participant's time master: refuse an external
-    controller and a CAN bus the rig does not host. Raises ExternalControllerError."""
+    controller and a CAN bus the rig does not host; and python-can's in-process virtual
+    bus for the rig's own controller (another process). Raises ExternalControllerError."""
+    can = interfaces.can
+    if can is not None and can.interface == "virtual" and not interfaces.external:
+        raise ExternalControllerError(
+            f"{plan_name}: --can {interfaces.can}: python-can's virtual bus lives inside "
+            "one process, and the rig's controller is a process of its own; use a bus "
+            "both can reach (socketcan, pcan, kvaser, socketcand)"
+        )
     if not virtual:
         return
     if interfaces.external:

@@ -368,24 +368,7 @@ class _Run:
                 or self.plan.controller.can.bitrate
                 or DEFAULT_CAN_BITRATE
             )
-        # --can: the drives on another python-can bus, their faults and record in their
-        # own send and receive path (emulators/canbus/bus_attachment.py); no hub then
-        self.attached = (
-            None
-            if self.interfaces.can is None
-            else AttachedBus(
-                spec=self.interfaces.can, clock=self.clock, bitrate=self.plan.controller.can.bitrate
-            )
-        )
-        bus = self.hub if self.attached is None else self.attached
-        if self.attached is None:
-            await self.hub.start()
-            stack.push_async_callback(self.hub.close)
-        else:
-            stack.callback(self.attached.close)
-        bus.add_tap(can_asc)
-        bus.add_tap(self.taps.can_frame)
-        bus.add_tap(self._truth_at_drum_frame)
+        await self._start_bus(stack, can_asc)
         self.feed_now()
         self.server = Bl20ModbusServer(
             gateway=self.gateway,
@@ -420,6 +403,27 @@ class _Run:
         self._trace = trace
         self._drives_host = drives_host
         await self._start_controller(stack, command)
+
+    async def _start_bus(self, stack: contextlib.AsyncExitStack, can_asc: CanRecorder) -> None:
+        """The drives' bus with the run's taps: the hub, or with ``--can`` another
+        python-can bus whose faults and record sit in the drives' own send and receive
+        path (emulators/canbus/bus_attachment.py; no hub then)."""
+        self.attached = (
+            None
+            if self.interfaces.can is None
+            else AttachedBus(
+                spec=self.interfaces.can, clock=self.clock, bitrate=self.plan.controller.can.bitrate
+            )
+        )
+        bus = self.hub if self.attached is None else self.attached
+        if self.attached is None:
+            await self.hub.start()
+            stack.push_async_callback(self.hub.close)
+        else:
+            stack.callback(self.attached.close)
+        bus.add_tap(can_asc)
+        bus.add_tap(self.taps.can_frame)
+        bus.add_tap(self._truth_at_drum_frame)
 
     def _controller_pid(self) -> int | None:
         """The controller subprocess's PID once it is started (the host-load port's)."""

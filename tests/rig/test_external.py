@@ -165,6 +165,13 @@ def test_bind_addresses_parse_and_beyond_loopback_is_warned_of() -> None:
     assert "10.213.7.1:0" in lines[0]
 
 
+def test_the_virtual_bus_is_refused_for_the_rigs_own_controller(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["run", str(EXAMPLE3_REAL), "--can", "virtual:x", "--dry-run"]) == 2
+    assert "python-can's virtual bus lives inside one process" in capsys.readouterr().err
+
+
 def test_the_cli_warns_of_a_bind_beyond_loopback(capsys: pytest.CaptureFixture[str]) -> None:
     code = main(
         [
@@ -185,7 +192,7 @@ def test_the_cli_warns_of_a_bind_beyond_loopback(capsys: pytest.CaptureFixture[s
     ("extra", "says"),
     [
         (["--controller", "external"], "an external controller"),
-        (["--can", "virtual:x"], "--can virtual:x"),
+        (["--can", "socketcan:can0"], "--can socketcan:can0"),
     ],
 )
 def test_virtual_time_is_refused_before_anything_starts(
