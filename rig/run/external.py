@@ -169,25 +169,29 @@ class ControllerConnections:
             return
         if not (record.writes and self._writes_outputs(record)):
             return
-        if client in self.clients or client in self.foreign:
+        if client in self.clients:
             return
         accepted = record.response == "ok"
-        host = client.rpartition(":")[0]
-        if self._open is None and not accepted:
-            return  # refused, with no controller connection open: it may be one waiting
-        first = self.host is None and client in self._polled
-        # a reconnect may write its outputs (its safe state) before it polls again
-        again = host == self.host
-        if self._open is None and (first or again) and not self._rigs_own(client):
-            self._open = client
-            self.host = host
-            self.clients.add(client)
-            by = "first poll and write" if first else "reconnect from its host"
-            self.taps.event(CONTROLLER_CONNECTION, client=client, by=by)
-            return
-        # a second writer: the station's one-writer rule decides whether it is obeyed
-        self.foreign.add(client)
-        self.taps.event(FOREIGN_WRITER, client=client, controller=self._open, accepted=accepted)
+        if self._open is None:
+            if not accepted:
+                return  # refused, with no controller connection open: it may be one waiting
+            host = client.rpartition(":")[0]
+            first = self.host is None and client in self._polled
+            # a reconnect may write its outputs (its safe state) before it polls again,
+            # and its first write may have been refused while its old connection was
+            # still open (then it was recorded as a second writer)
+            again = host == self.host
+            if (first or again) and not self._rigs_own(client):
+                self._open = client
+                self.host = host
+                self.clients.add(client)
+                by = "first poll and write" if first else "reconnect from its host"
+                self.taps.event(CONTROLLER_CONNECTION, client=client, by=by)
+                return
+        if client not in self.foreign:
+            # a second writer: the station's one-writer rule decides whether it is obeyed
+            self.foreign.add(client)
+            self.taps.event(FOREIGN_WRITER, client=client, controller=self._open, accepted=accepted)
 
     def _writes_outputs(self, record: ModbusRecord) -> bool:
         address = record.write_address if record.write_address is not None else record.address

@@ -124,6 +124,24 @@ def test_a_reconnect_from_the_controllers_host_is_the_controller_and_another_hos
     assert tracker.foreign == {"10.0.0.7:1000", "10.0.0.2:5002"}
 
 
+def test_a_reconnect_refused_while_the_old_connection_was_open_is_the_controller_after() -> None:
+    """Seen under load: the controller's new connection wrote before the gateway had
+    seen its old one close, and the station refused it; once the old one is gone its
+    accepted write makes it the controller's."""
+    tracker, taps = _tracker()
+    for record in (_poll("10.0.0.2:5000"), _write("10.0.0.2:5000")):
+        tracker.observe(record)
+    tracker.observe(_write("10.0.0.2:5001", ok=False))
+    assert tracker.foreign == {"10.0.0.2:5001"}
+    tracker.observe(_gone("10.0.0.2:5000"))
+    tracker.observe(_poll("10.0.0.2:5001"))
+    tracker.observe(_write("10.0.0.2:5001"))
+    assert tracker.clients == {"10.0.0.2:5000", "10.0.0.2:5001"}
+    assert tracker.polls == 2  # one on each
+    kinds = [(k, d["client"]) for k, d in taps.events]
+    assert kinds[-1] == ("controller_connection", "10.0.0.2:5001")
+
+
 def test_a_write_without_a_poll_or_a_refused_write_does_not_make_a_controller() -> None:
     tracker, taps = _tracker()
     tracker.observe(_write("10.0.0.2:5000", ok=False))  # refused, nobody open: waiting
