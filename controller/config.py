@@ -251,6 +251,7 @@ class SingulationConfig(_Frozen):
     c2_speed_m_s: float = Field(default=0.46, ge=0.0)
     use_law_14: bool = True
     blind_speed: bool = True
+    lah_sighting: bool = True
     law: SpeedLaw = SpeedLaw.LAG_AWARE
     trigger_mode: TriggerMode = TriggerMode.PREDICTIVE
     trigger_latency_s: float = Field(default=0.0, ge=0.0)

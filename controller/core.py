@@ -886,7 +886,8 @@ class ControllerCore:
             )
         target = self._queue.target()
         if target is None:
-            return self._blind_speed_m_s(now=now, events=events), None
+            empty = pair is not None and not pair.occupied
+            return self._blind_speed_m_s(now=now, lah_empty=empty, events=events), None
         # The offset is against the belt at measurement time: the front now is the
         # present belt position plus the offset.
         front = c1.position_m + target.offset_m
@@ -1002,7 +1003,9 @@ class ControllerCore:
         )
         return sing.v_max_m_s if cap is None else cap
 
-    def _blind_speed_m_s(self, *, now: float, events: list[dict[str, Any]]) -> float:
+    def _blind_speed_m_s(
+        self, *, now: float, lah_empty: bool, events: list[dict[str, Any]]
+    ) -> float:
         """C1's command while no next object is known (controller/singulation.py,
         :func:`blind_speed_m_s`): within a cycle, the fastest speed from which an object
         first seen at the LAV can still be slowed to E_D by the cycle's end; the nominal
@@ -1014,7 +1017,7 @@ class ControllerCore:
         speed = blind_speed_m_s(
             elapsed_s=now - self._cycle_start_s,
             cycle_s=sing.cycle_s,
-            sighting_m=sing.e_d_m - self.config.sensors.lav.x_m,
+            sighting_m=self._sighting_m(lah_empty=lah_empty),
             tau_s=sing.tau_s,
             decel_m_s2=c1_decel_m_s2(self.config),
             v_min_m_s=sing.v_min_m_s,
@@ -1031,10 +1034,20 @@ class ControllerCore:
                     "at_s": now,
                     "cycle_started_at_s": self._cycle_start_s,
                     "cycle_s": sing.cycle_s,
-                    "reason": "no next object seen at the LAV in time to present it at t_c",
+                    "reason": "no next object seen in time to present it at t_c",
                 }
             )
         return sing.c1_speed_m_s
+
+    def _sighting_m(self, *, lah_empty: bool) -> float:
+        """How far upstream of E_D an object not yet known is first seen (m): at the LAV,
+        or, while LAH1 sees nothing at all (``singulation.lah_sighting``), at LAH1's
+        first beam, where its leading edge shows an object entering the window."""
+        sensors, sing = self.config.sensors, self.config.singulation
+        lav_m = sing.e_d_m - sensors.lav.x_m
+        if lah_empty and sing.lah_sighting:
+            return max(lav_m, sing.e_d_m - sensors.lah1.first_beam_m)
+        return lav_m
 
     def _lav_step(
         self,

@@ -1,9 +1,11 @@
 # yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
 # Seven broilers of mixed length (0.22-0.30 m) at uneven front-to-front spacings (0.58-0.72
 # m), t_c = 0.8 s: each inside the observable envelope for a cycle that starts at the
-# controller's arrival cap (0.553..0.730 m, docs/controller.md "Holding the cycle"); from a
-# belt slowed by the cycle before, the envelope is empty at this t_c, and the 0.72 m
-# spacing right after the 0.58 m one costs its cycle (0.90 s in virtual time).
+# controller's arrival cap (0.553..0.730 m, docs/controller.md "Holding the cycle"). The
+# 0.72 m spacing right after the 0.58 m one starts from a belt the close bird slowed: it
+# was lost (0.90 s) while the next bird was looked for at the LAV alone, and is held
+# (0.876 s in virtual time) since LAH1's first beam is the sighting point while LAH1 is
+# empty (singulation.lah_sighting).
 name: mixed_tc0_8
 description: Seven broilers of mixed length at uneven spacings inside the observable envelope, t_c = 0.8
   s
@@ -74,10 +76,9 @@ expect:
 - kind: cycle_time
   target_s: 0.8
   max_error_s: 0.08
-  lost_max: 1
   why: >-
-      10 % of t_c, the bench's bound; one cycle may be lost where a far bird follows a close one
-      (the envelope from a slowed belt), and the next must be held
+      10 % of t_c, the bench's bound, for every cycle: each spacing lies inside the observable
+      envelope
 - kind: trigger_error
   p95_m: 0.005
 - kind: no_false_slip_alarm

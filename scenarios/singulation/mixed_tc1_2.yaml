@@ -3,8 +3,10 @@
 # m), t_c = 1.2 s: each spacing inside the observable envelope for a cycle that starts at
 # the fastest speed the controller lets a bird arrive with (0.589..1.057 m,
 # docs/controller.md "Holding the cycle"). The envelope depends on the speed the last
-# cycle left C1 at: the 1.00 m spacing right after the 0.64 m one starts from a slowed belt,
-# beyond the envelope from v_min (0.789 m), and costs its cycle (1.36 s in virtual time).
+# cycle left C1 at: the 1.00 m spacing right after the 0.64 m one starts from a slowed belt.
+# It was lost (1.36 s) while the next bird was looked for at the LAV alone, and is held
+# (1.27 s in virtual time) since LAH1's first beam is the sighting point while LAH1 is
+# empty (singulation.lah_sighting).
 name: mixed_tc1_2
 description: Seven broilers of mixed length at uneven spacings inside the observable envelope, t_c = 1.2
   s
@@ -75,10 +77,9 @@ expect:
 - kind: cycle_time
   target_s: 1.2
   max_error_s: 0.12
-  lost_max: 1
   why: >-
-      10 % of t_c, the bench's bound; one cycle may be lost where a far bird follows a close one
-      (the envelope from a slowed belt), and the next must be held
+      10 % of t_c, the bench's bound, for every cycle: each spacing lies inside the observable
+      envelope
 - kind: trigger_error
   p95_m: 0.005
 - kind: no_false_slip_alarm

@@ -220,3 +220,77 @@ def test_an_object_first_seen_past_e_d_is_not_triggered() -> None:
     results = run_belt(core, polls=10, speed=0.3, front0=0.52)
     assert not any(c.trigger for _, c in results)
     assert any(e["event"] == "object_past_e_d" for _, c in results for e in c.events)
+
+
+def _blind_speed_by_hand(*, sighting_m: float, time_left_s: float, cfg: ControllerConfig) -> float:
+    """docs/controller.md "Holding the cycle": x = -a(tau + delta) + sqrt(a^2 (tau +
+    delta)^2 + 2a (D - v_min T)), written out here rather than taken from the code."""
+    sing = cfg.singulation
+    a = min(cfg.can.safe_stop_decel_m_s2, sing.mu * 9.80665)
+    delta = cfg.sensors.lav.latency_s + 2 * cfg.gateway.poll_period_s
+    a_tau = a * (sing.tau_s + delta)
+    slack = sighting_m - sing.v_min_m_s * time_left_s
+    return sing.v_min_m_s + (-a_tau + (a_tau**2 + 2 * a * slack) ** 0.5)
+
+
+@pytest.mark.parametrize("lah_sighting", [True, False])
+def test_with_lah1_empty_the_next_object_is_looked_for_at_its_first_beam(
+    lah_sighting: bool,
+) -> None:
+    """After a trigger, while LAH1 still shows the singulated object a new one can appear
+    only at the LAV (0.4 m from E_D); once LAH1 sees nothing, at its first beam (0.5 m),
+    so C1 may run faster while it waits."""
+    cfg = config(use_law_14=True, blind_speed=True, lah_sighting=lah_sighting)
+    core = ControllerCore(config=cfg)
+    speed = 0.46
+    results = run_belt(core, polls=18, speed=speed, front0=0.2113)
+    fired = [c.trigger.fire_at_s for _, c in results if c.trigger is not None]
+    assert len(fired) == 1
+    start = results[-1][0] + T
+    # the singulated object still in view, where the belt has carried it
+    front = 0.2113 + speed * (start - cfg.sensors.lah1.latency_s)
+    lead, trail = lah_beam_of(front), lah_beam_of(front - 0.2)
+    assert lead is not None
+    assert trail is not None
+    shown = core.step(
+        PollInputs(
+            now_s=start,
+            next_poll_at_s=start + T,
+            image=image(lah1=(lead, trail + 1)),
+            c1=drive(speed, speed * start),
+            c2=drive(0.46, 0.0),
+            singulator=drive(0.0, 0.0),
+        )
+    )
+    elapsed = start - fired[0]
+    lav_m = cfg.singulation.e_d_m - cfg.sensors.lav.x_m
+    expected_lav = _blind_speed_by_hand(
+        sighting_m=lav_m, time_left_s=cfg.singulation.cycle_s - elapsed, cfg=cfg
+    )
+    assert shown.c1_speed_m_s == pytest.approx(expected_lav, abs=1e-6)
+    empties = []
+    for k in (1, 2, 3):
+        now = start + k * T
+        empties.append(
+            (
+                now,
+                core.step(
+                    PollInputs(
+                        now_s=now,
+                        next_poll_at_s=now + T,
+                        image=image(),
+                        c1=drive(speed, speed * now),
+                        c2=drive(0.46, 0.0),
+                        singulator=drive(0.0, 0.0),
+                    )
+                ),
+            )
+        )
+    now, last = empties[-1]
+    sighting = 0.5 if lah_sighting else lav_m  # E_D 0.5 m, LAH1's first beam at 0
+    expected = _blind_speed_by_hand(
+        sighting_m=sighting, time_left_s=cfg.singulation.cycle_s - (now - fired[0]), cfg=cfg
+    )
+    assert last.c1_speed_m_s == pytest.approx(expected, abs=1e-6)
+    if lah_sighting:
+        assert last.c1_speed_m_s > shown.c1_speed_m_s + 0.1
