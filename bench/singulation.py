@@ -65,6 +65,7 @@ from rig.plant.fmi import Plant
 from rig.plant.simulate import ensure_fmu
 from rig.run.runner import ANALOG
 
+C2_SPEED_M_S = load_config(PACKAGED_PLANT_CONFIG).singulation.c2_speed_m_s  # the pitch's speed
 HELD_FRACTION = 0.10  # a cycle is held when within 10 % of t_c (the issue's bound)
 RUN_WALL_CAP_S = 300.0
 
@@ -125,7 +126,9 @@ def envelopes(cycle_s: float) -> Envelopes:
     )
 
 
-def scenario(*, cycle_s: float, spacing_m: float, birds: int, seed: int) -> dict[str, object]:
+def scenario(
+    *, cycle_s: float, spacing_m: float, birds: int, seed: int, c2_pitch: bool = False
+) -> dict[str, object]:
     """A stream of ``birds`` broilers at front-to-front ``spacing_m``, lengths seeded."""
     rng = random.Random(seed)
     lengths = [round(rng.uniform(0.20, 0.30), 3) for _ in range(birds)]
@@ -138,7 +141,7 @@ def scenario(*, cycle_s: float, spacing_m: float, birds: int, seed: int) -> dict
         "description": "bench/singulation.py cell",
         "seed": seed,
         "duration_s": round(2.5 + birds * cycle_s + spacing_m / 0.3, 2),
-        "controller": {"singulation": {"cycle_s": cycle_s}},
+        "controller": {"singulation": {"cycle_s": cycle_s, "c2_pitch": c2_pitch}},
         "plant": {
             "surface": "c1",
             "c1": {"tau_s": 0.25},
@@ -197,6 +200,9 @@ class LoopFacts:
     presentations_at_s: list[float]
     trigger_error_m: list[float]
     events: list[dict[str, Any]]
+    c2_spacings_m: list[float]
+    """rear to rear of each object and the one before it on C2, as it landed (m): how far
+    C2 moved between the two landings"""
 
     @property
     def cycle_times_s(self) -> list[float]:
@@ -223,8 +229,9 @@ def run_in_process(plan: RunPlan, *, fmu_path: Path) -> LoopFacts:
     station = cfg.station
     n = plan.n_objects
     fronts = [f"obj{k}_front_m" for k in range(1, n + 1)]
+    rears = [f"obj{k}_rear_m" for k in range(1, n + 1)]
     on_c2 = [f"obj{k}_on_c2" for k in range(1, n + 1)]
-    truth = [*fronts, *on_c2, "singulator_transfers"]
+    truth = [*fronts, *rears, *on_c2, "singulator_transfers"]
     actual_names = sorted(
         {
             name
@@ -239,6 +246,8 @@ def run_in_process(plan: RunPlan, *, fmu_path: Path) -> LoopFacts:
     presentations: list[float] = []
     trigger_errors: list[float] = []
     events: list[dict[str, Any]] = []
+    c2_spacings: list[float] = []
+    placed: list[int] = []  # objects on C2, in the order they landed
     with Plant(
         fmu_path, parameters=dict(plan.plant_parameters), inputs=plan.scenario.inputs
     ) as plant:
@@ -297,6 +306,15 @@ def run_in_process(plan: RunPlan, *, fmu_path: Path) -> LoopFacts:
                 count = int(plant.get(["singulator_transfers"])["singulator_transfers"])
                 if count > transfers:
                     presentations.append(plant.time_s)
+                    state = plant.get(truth)
+                    landed = [k for k, c in enumerate(on_c2) if state[c] and k not in placed]
+                    if landed and placed:
+                        # the pitch on C2: how far the one before has moved since it landed
+                        # (rear to rear: the plant lays each object's rear at one place)
+                        c2_spacings.append(
+                            float(state[rears[placed[-1]]]) - float(state[rears[landed[0]]])
+                        )
+                    placed.extend(landed)
                 transfers = count
 
         poll_at_s = 0.0
@@ -346,7 +364,10 @@ def run_in_process(plan: RunPlan, *, fmu_path: Path) -> LoopFacts:
                 events.append({"event": "trigger_sent", "at_s": fire_s})
             poll_at_s += period_s
     return LoopFacts(
-        presentations_at_s=presentations, trigger_error_m=trigger_errors, events=events
+        presentations_at_s=presentations,
+        trigger_error_m=trigger_errors,
+        events=events,
+        c2_spacings_m=c2_spacings,
     )
 
 
@@ -408,6 +429,7 @@ def run_cell_in_process(spec: dict[str, object]) -> dict[str, Any]:
         "trigger_error_m": facts.trigger_error_m,
         "presentations_at_s": facts.presentations_at_s,
         "lost_logged": lost_logged(facts.events),
+        "c2_spacings_m": facts.c2_spacings_m,
     }
 
 
@@ -428,6 +450,7 @@ class Cell:
     presented: list[int]
     lost_logged: int
     failed: int
+    pitch_errors_m: list[float]
 
     @property
     def held(self) -> bool:
@@ -447,6 +470,9 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--max-runs", type=int, default=400)
     parser.add_argument("--rig", action="store_true", help="run the whole rig in virtual time")
+    parser.add_argument(
+        "--c2-pitch", action="store_true", help="singulation.c2_pitch on (C2 keeps the pitch)"
+    )
     parser.add_argument("--out", type=Path, default=Path("out/bench/singulation"))
     args = parser.parse_args()
     if not 2 <= args.birds <= 8:
@@ -463,7 +489,10 @@ def main() -> int:
     runs = [(c, d, seed) for c, d, _ in grid for seed in range(1, args.seeds + 1)]
     if len(runs) > args.max_runs:
         parser.error(f"{len(runs)} runs exceed --max-runs {args.max_runs}")
-    specs = [scenario(cycle_s=c, spacing_m=d, birds=args.birds, seed=s) for c, d, s in runs]
+    specs = [
+        scenario(cycle_s=c, spacing_m=d, birds=args.birds, seed=s, c2_pitch=args.c2_pitch)
+        for c, d, s in runs
+    ]
     how = "through the rig in virtual time" if args.rig else "in-process"
     print(f"{len(runs)} runs {how}, {args.jobs} at a time", flush=True)
     started = time.monotonic()
@@ -496,12 +525,15 @@ def main() -> int:
                 presented=[len(f["presentations_at_s"]) for f in ok],
                 lost_logged=sum(int(f.get("lost_logged", 0)) for f in ok),
                 failed=len(mine) - len(ok),
+                pitch_errors_m=[
+                    abs(x - C2_SPEED_M_S * cycle_s) for f in ok for x in f.get("c2_spacings_m", [])
+                ],
             )
         )
     print(
         f"{'t_c s':>6} {'d m':>6} {'(15)':>5} {'obs':>4} {'pres':>9} "
         f"{'cyc p95 ms':>10} {'cyc max ms':>10} {'held':>5} {'lost>10%':>8} {'logged':>6} "
-        f"{'trig p95 mm':>11}"
+        f"{'trig p95 mm':>11} {'C2 pitch max mm':>15}"
     )
     for cell in cells:
         env = cell.env
@@ -515,7 +547,8 @@ def main() -> int:
             f"{1000 * p95(errors) if errors else math.nan:10.0f} "
             f"{1000 * max(errors) if errors else math.nan:10.0f} "
             f"{'yes' if cell.held else 'no':>5} {late:8d} {cell.lost_logged:6d} "
-            f"{1000 * p95(cell.triggers_m) if cell.triggers_m else math.nan:11.2f}"
+            f"{1000 * p95(cell.triggers_m) if cell.triggers_m else math.nan:11.2f} "
+            f"{1000 * max(cell.pitch_errors_m, default=math.nan):15.0f}"
             + (f"  ({cell.failed} runs failed)" if cell.failed else "")
         )
     print("\nenvelopes (m): t_c, (15) d_min..d_max, observable d_min..d_max (start at the cap),")
@@ -556,13 +589,40 @@ def plot(path: Path, cycles: list[float], rows: list[tuple[float, float, bool, b
     ax.plot(grid, [e.d_min_obs_m for e in env], "b-", label="observable d_min")
     ax.plot(grid, [e.d_max_obs_m for e in env], "b--", label="observable d_max (start at cap)")
     ax.plot(grid, [e.d_max_obs_worst_m for e in env], "b:", label="observable d_max (start v_min)")
+    # the achieved envelope: at each t_c the spacings from the least to the largest of
+    # the run of held cells around the observable envelope's middle
+    achieved: list[tuple[float, float, float]] = []
+    for cycle_s in cycles:
+        mine = sorted((d, held) for c, d, held, _ in rows if c == cycle_s)
+        env_c = envelopes(cycle_s)
+        middle = 0.5 * (env_c.d_min_obs_m + env_c.d_max_obs_m)
+        if not mine:
+            continue
+        k = min(range(len(mine)), key=lambda i: abs(mine[i][0] - middle))
+        if not mine[k][1]:
+            continue
+        lo = hi = k
+        while lo > 0 and mine[lo - 1][1]:
+            lo -= 1
+        while hi < len(mine) - 1 and mine[hi + 1][1]:
+            hi += 1
+        achieved.append((cycle_s, mine[lo][0], mine[hi][0]))
+    if achieved:
+        ax.plot([a[0] for a in achieved], [a[2] for a in achieved], "g-", label="achieved d_max")
+        ax.plot(
+            [a[0] for a in achieved],
+            [a[1] for a in achieved],
+            "g--",
+            lw=0.8,
+            label="least spacing run (held)",
+        )
     for flag, marker, label in ((True, "go", "held"), (False, "rx", "not held")):
         pts = [(c, d) for c, d, held, _ in rows if held is flag]
         if pts:
             ax.plot([p[0] for p in pts], [p[1] for p in pts], marker, label=label)
     ax.set_xlabel("cycle time t_c (s)")
     ax.set_ylabel("front-to-front spacing d (m)")
-    ax.set_title("Spacing envelopes and the cells the controller held")
+    ax.set_title("Spacing envelopes and the cells the controller held (in-process sweep)")
     ax.legend(fontsize=7)
     ax.grid(True, alpha=0.3)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -252,6 +252,10 @@ class SingulationConfig(_Frozen):
     use_law_14: bool = True
     blind_speed: bool = True
     lah_sighting: bool = True
+    c2_pitch: bool = False
+    c2_v_max_m_s: PositiveS = 1.0
+    c2_tau_s: PositiveS = 0.25
+    transfer_delay_s: float = Field(default=0.24, ge=0.0)
     law: SpeedLaw = SpeedLaw.LAG_AWARE
     trigger_mode: TriggerMode = TriggerMode.PREDICTIVE
     trigger_latency_s: float = Field(default=0.0, ge=0.0)

@@ -57,12 +57,14 @@ from controller.singulation import (
     TriggerPlan,
     arrival_cap_m_s,
     baseline_trigger_due,
+    belt_travel_m,
     blind_speed_m_s,
     desired_speed_m_s,
     lag_aware_speed_m_s,
     plan_trigger,
     predict_crossing_at_s,
     spacing_envelope,
+    time_to_travel_s,
 )
 from controller.station import StationReading, decode_image, output_word
 from controller.surface import SurfaceTracker
@@ -171,6 +173,11 @@ def _make_detector(
     )
 
 
+CYCLE_BAND = 0.10
+"""A cycle within this fraction of t_c is held; ``cycle_lost`` is logged for one that
+cannot be (the bench's and the scenarios' bound)."""
+
+
 def sighting_delay_s(config: ControllerConfig) -> float:
     """From an object's front reaching the LAV to law (14) acting on it (s): the LAV's
     latency, a poll (its onset is seen at the first poll after), and a poll more (the
@@ -264,6 +271,10 @@ class ControllerCore:
     _lav_pass_spoilt: bool = field(default=False, repr=False)
     _lav_at_s: float | None = field(default=None, repr=False)
     _now_s: float = field(default=0.0, repr=False)
+    _last_triggered: TrackedObject | None = field(default=None, repr=False)
+    _eta_s: float | None = field(default=None, repr=False)
+    _c2_mark_m: float | None = field(default=None, repr=False)
+    _landing_at_s: float | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -662,7 +673,7 @@ class ControllerCore:
                 next_poll_at_s=inputs.next_poll_at_s,
                 events=events,
             )
-            c2_speed = cfg.singulation.c2_speed_m_s
+            c2_speed = self._c2_speed_m_s(now=now, c2=inputs.c2, trigger=trigger)
             self._lav_step(now=now, reading=reading, c1=inputs.c1, events=events)
         elif status.mode is Mode.RUNNING:
             # Running but without a fresh image (inside the loss allowance): hold the
@@ -790,6 +801,10 @@ class ControllerCore:
             channel.reset()
             channel.alarm_until_s = None
         self._queue.clear()
+        self._last_triggered = None
+        self._eta_s = None
+        self._c2_mark_m = None
+        self._landing_at_s = None
         self._cycle_start_s = None
         self._lav_columns.clear()
         self._lav_speeds.clear()
@@ -879,13 +894,20 @@ class ControllerCore:
         lead = None if pair is None else pair.leading_m
         belt_lah = self._belt_at_measurement_m(c1, self.config.sensors.lah1.latency_s)
         if pair is not None:
-            events.extend(
-                self._queue.update_lah(
-                    leading_m=lead, occupied=pair.occupied, belt_m=belt_lah, at_s=now
-                )
+            seen = self._queue.update_lah(
+                leading_m=lead, occupied=pair.occupied, belt_m=belt_lah, at_s=now
             )
+            events.extend(seen)
+            for event in seen:
+                if event["event"] == "object_seen":
+                    self._spacing_record(ident=event["object"], now=now, events=events)
+        self._measure_span(pair=pair, c1=c1)
         target = self._queue.target()
         if target is None:
+            # nothing in view: the next presentation is planned for the cycle's end (not
+            # known once the cycle is lost to an object not yet seen)
+            start = self._cycle_start_s
+            self._eta_s = None if start is None or self._cycle_lost else start + sing.cycle_s
             empty = pair is not None and not pair.occupied
             return self._blind_speed_m_s(now=now, lah_empty=empty, events=events), None
         # The offset is against the belt at measurement time: the front now is the
@@ -903,6 +925,8 @@ class ControllerCore:
             return sing.c1_speed_m_s, None
         if self._cycle_start_s is None:
             self._cycle_start_s = now
+        self._judge_cycle(now=now, distance_m=sing.e_d_m - front, c1=c1, events=events)
+        self._eta_s = self._arrival_eta_s(now=now, distance_m=sing.e_d_m - front, c1=c1)
         if sing.use_law_14 and sing.law is SpeedLaw.LAG_AWARE:
             speed = lag_aware_speed_m_s(
                 distance_to_go_m=sing.e_d_m - front,
@@ -964,6 +988,8 @@ class ControllerCore:
             )
         if plan is not None:
             target.triggered = True
+            target.ridden_offset_m = target.offset_m
+            self._last_triggered = target
             events.append(
                 {
                     "event": "trigger_planned",
@@ -978,6 +1004,143 @@ class ControllerCore:
                 }
             )
         return speed, plan
+
+    def _arrival_eta_s(self, *, now: float, distance_m: float, c1: DriveActuals) -> float:
+        """When the target will reach E_D (s): at the cycle's end while it can; after
+        a ``cycle_lost`` as soon as the belt can bring it (law (14) then asks for v_max
+        when it is late, v_min when it is early)."""
+        sing = self.config.singulation
+        assert self._cycle_start_s is not None
+        end_s = self._cycle_start_s + sing.cycle_s
+        if not self._cycle_lost:
+            return max(now, end_s)
+        late = now >= end_s or (
+            belt_travel_m(
+                time_s=end_s - now,
+                speed_m_s=c1.velocity_m_s,
+                command_m_s=sing.v_max_m_s,
+                tau_s=sing.tau_s,
+                ramp_m_s2=self.config.can.profile_accel_m_s2,
+            )
+            < distance_m
+        )
+        command = sing.v_max_m_s if late else sing.v_min_m_s
+        ramp = self.config.can.profile_accel_m_s2 if late else c1_decel_m_s2(self.config)
+        return now + time_to_travel_s(
+            distance_m=distance_m,
+            speed_m_s=c1.velocity_m_s,
+            command_m_s=command,
+            tau_s=sing.tau_s,
+            ramp_m_s2=ramp,
+            limit_s=4.0 * sing.cycle_s,
+        )
+
+    def _c2_speed_m_s(
+        self, *, now: float, c2: DriveActuals | None, trigger: TriggerPlan | None
+    ) -> float:
+        """C2's command: its nominal speed, or with ``singulation.c2_pitch`` the speed that
+        lays the objects on C2 at the pitch ``c2_speed_m_s * cycle_s`` whatever the
+        interval between their presentations (the paper's additional degree of freedom:
+        C2 waits for a late object, hurries for an early one, docs/controller.md "C2 as
+        the additional degree of freedom").  From each trigger, C2 must have travelled
+        the pitch when the next one is due (:meth:`_arrival_eta_s`): law (14) for C2,
+        through its lag ``c2_tau_s``, within [0, ``c2_v_max_m_s``].  Measured between the
+        landings (``transfer_delay_s`` after each set-point), where the pitch is made."""
+        sing = self.config.singulation
+        if not sing.c2_pitch or c2 is None:
+            return sing.c2_speed_m_s
+        if trigger is not None:
+            # the object lands on C2 this long after the set-point: the pitch is between
+            # landings
+            self._landing_at_s = trigger.fire_at_s + sing.transfer_delay_s
+            self._eta_s = trigger.fire_at_s + sing.cycle_s
+        if self._landing_at_s is not None and now >= self._landing_at_s:
+            # landed: C2's place then (carried back from now) starts the next pitch
+            self._c2_mark_m = c2.position_m - c2.velocity_m_s * (now - self._landing_at_s)
+            self._landing_at_s = None
+        if self._c2_mark_m is None:
+            return sing.c2_speed_m_s
+        pitch = sing.c2_speed_m_s * sing.cycle_s
+        left = pitch - (c2.position_m - self._c2_mark_m)
+        if left <= 0.0:
+            return 0.0
+        due_s = self._landing_at_s
+        if due_s is None and self._eta_s is not None:
+            due_s = self._eta_s + sing.transfer_delay_s
+        if due_s is None:
+            return sing.c2_speed_m_s  # when is not known: on to the pitch, then wait
+        if due_s <= now:
+            # due and not yet landed: close the pitch within a poll and wait there
+            return min(sing.c2_v_max_m_s, left / self.config.gateway.poll_period_s)
+        return lag_aware_speed_m_s(
+            distance_to_go_m=left,
+            elapsed_s=0.0,
+            cycle_s=due_s - now,
+            belt_speed_m_s=c2.velocity_m_s,
+            tau_s=sing.c2_tau_s,
+            v_min_m_s=0.0,
+            v_max_m_s=sing.c2_v_max_m_s,
+        )
+
+    def _judge_cycle(
+        self, *, now: float, distance_m: float, c1: DriveActuals, events: list[dict[str, Any]]
+    ) -> None:
+        """Log ``cycle_lost`` (once per cycle, from the second cycle on) when the target
+        can no longer reach E_D within ``CYCLE_BAND`` of t_c: too far for the most the
+        belt can cover from its present speed by t_c (1 + band) (``late``), or so close
+        that the least it covers by t_c (1 - band) already takes it past (``early``).
+        The spacing was outside the envelope this belt speed and geometry can hold."""
+        sing = self.config.singulation
+        if (
+            self._cycle_lost
+            or self._cycle_start_s is None
+            or self._last_trigger_s is None
+            or not (sing.use_law_14 and sing.blind_speed)
+        ):
+            return
+        left_s = sing.cycle_s - (now - self._cycle_start_s)
+        band_s = CYCLE_BAND * sing.cycle_s
+        # The drive's demand lies between the belt's speed and the last command: each
+        # bound takes it where it claims least (the violation only when it is sure).
+        last = self._commanded.get("c1", c1.velocity_m_s)
+        reach = belt_travel_m(
+            time_s=max(0.0, left_s + band_s),
+            speed_m_s=c1.velocity_m_s,
+            demand_m_s=max(c1.velocity_m_s, last),
+            command_m_s=sing.v_max_m_s,
+            tau_s=sing.tau_s,
+            ramp_m_s2=min(self.config.can.profile_accel_m_s2, sing.mu * STANDARD_GRAVITY_M_S2),
+        )
+        # arriving early is judged only while the band's first instant is still ahead
+        least = (
+            belt_travel_m(
+                time_s=left_s - band_s,
+                speed_m_s=c1.velocity_m_s,
+                demand_m_s=min(c1.velocity_m_s, last),
+                command_m_s=sing.v_min_m_s,
+                tau_s=sing.tau_s,
+                ramp_m_s2=c1_decel_m_s2(self.config),
+            )
+            if left_s > band_s
+            else -math.inf
+        )
+        kind = "late" if reach < distance_m else "early" if least > distance_m else None
+        if kind is None:
+            return
+        self._cycle_lost = True
+        events.append(
+            {
+                "event": "cycle_lost",
+                "at_s": now,
+                "cycle_started_at_s": self._cycle_start_s,
+                "cycle_s": sing.cycle_s,
+                "kind": kind,
+                "distance_m": distance_m,
+                "belt_speed_m_s": c1.velocity_m_s,
+                "reason": f"the object cannot reach E_D within {CYCLE_BAND:.0%} of t_c "
+                f"({'too far' if kind == 'late' else 'too close'} for the belt's speed)",
+            }
+        )
 
     def _follower_cap_m_s(self, *, target: TrackedObject) -> float:
         """The fastest C1 may run when ``target`` reaches E_D: the speed from which the
@@ -1034,10 +1197,69 @@ class ControllerCore:
                     "at_s": now,
                     "cycle_started_at_s": self._cycle_start_s,
                     "cycle_s": sing.cycle_s,
+                    "kind": "unseen",
                     "reason": "no next object seen in time to present it at t_c",
                 }
             )
         return sing.c1_speed_m_s
+
+    def _spacing_record(self, *, ident: int, now: float, events: list[dict[str, Any]]) -> None:
+        """Log the spacing d_s of a newly seen object to the one ahead of it (front to
+        front on the belt) against (15) and the observable envelope.  The one ahead is
+        taken where it rode the belt (``ridden_offset_m``): once triggered, the drum
+        holds it while the belt slides under it, and its present offset would make the
+        spacing short by that slide.  After LAH1 has emptied, the one ahead is the last
+        object triggered."""
+        new = next((o for o in self._queue.objects if o.ident == ident), None)
+        if new is None:
+            return
+        ahead = self._queue.ahead_of(new)
+        if ahead is None:
+            ahead = self._last_triggered
+        if ahead is None or ahead is new:
+            return
+        spacing = ahead.belt_offset_m - new.offset_m
+        sing = self.config.singulation
+        env = spacing_envelope(
+            cycle_s=sing.cycle_s,
+            tau_s=sing.tau_s,
+            mu=sing.mu,
+            v_min_m_s=sing.v_min_m_s,
+            v_max_m_s=sing.v_max_m_s,
+        )
+        events.append(
+            {
+                "event": "spacing",
+                "at_s": now,
+                "object": new.ident,
+                "spacing_m": spacing,
+                "ahead": ahead.ident,
+                "ahead_length_m": ahead.length_m,
+                "ahead_length_source": ahead.length_source,
+                "gap_m": None if ahead.length_m is None else spacing - ahead.length_m,
+                "d_min_m": env.d_min_m,
+                "d_max_m": env.d_max_m,
+                "within_envelope": env.admits(spacing),
+            }
+        )
+
+    def _measure_span(self, *, pair: EdgePair | None, c1: DriveActuals) -> None:
+        """LAH1's span as the length of the one object it shows, while that object
+        rides C1 wholly inside the array (its rear past the LAV, its front short of
+        E_D): both edges are then its own."""
+        objects = self._queue.objects
+        if (
+            pair is None
+            or pair.leading_m is None
+            or pair.trailing_m is None
+            or len(objects) != 1
+            or objects[0] is not self._queue.lbb_object
+            or objects[0].triggered
+            or pair.trailing_m <= self.config.sensors.lav.x_m
+            or c1.position_m + objects[0].offset_m >= self.config.singulation.e_d_m
+        ):
+            return
+        objects[0].add_span(pair.leading_m - pair.trailing_m + self.config.sensors.lah1.pitch_m)
 
     def _sighting_m(self, *, lah_empty: bool) -> float:
         """How far upstream of E_D an object not yet known is first seen (m): at the LAV,
@@ -1072,28 +1294,8 @@ class ControllerCore:
             seen = self._queue.lav_onset(front_m=new_front, belt_m=belt_lav, at_s=now)
             if seen is not None:
                 events.append(seen)
-            newest = self._queue.objects[-1] if self._queue.objects else None
-            ahead = None if newest is None else self._queue.ahead_of(newest)
-            if seen is not None and ahead is not None:
-                spacing = (ahead.offset_m + belt_lav) - new_front
-                sing = self.config.singulation
-                env = spacing_envelope(
-                    cycle_s=sing.cycle_s,
-                    tau_s=sing.tau_s,
-                    mu=sing.mu,
-                    v_min_m_s=sing.v_min_m_s,
-                    v_max_m_s=sing.v_max_m_s,
-                )
-                events.append(
-                    {
-                        "event": "spacing",
-                        "at_s": now,
-                        "spacing_m": spacing,
-                        "d_min_m": env.d_min_m,
-                        "d_max_m": env.d_max_m,
-                        "within_envelope": env.admits(spacing),
-                    }
-                )
+            if seen is not None:
+                self._spacing_record(ident=seen["object"], now=now, events=events)
         if self._lav_occupied:
             self._lav_columns.append(column)
             estimate_speed = c1.velocity_m_s
@@ -1110,12 +1312,17 @@ class ControllerCore:
                 speeds_m_s=self._lav_speeds,
                 period_s=self.config.gateway.poll_period_s,
             )
+            length = object_length_m(profile)
+            passed = self._queue.objects[-1] if self._queue.objects else None
+            if passed is not None and profile:
+                passed.set_profile_length(length)
             events.append(
                 {
                     "event": "profile",
                     "at_s": now,
+                    "object": None if passed is None else passed.ident,
                     "columns": len(profile),
-                    "length_m": object_length_m(profile),
+                    "length_m": length,
                     "height_m": max((p.top_m for p in profile), default=0.0),
                 }
             )

@@ -163,6 +163,69 @@ def lag_aware_speed_m_s(
     return min(v_max_m_s, max(v_min_m_s, command))
 
 
+def belt_travel_m(
+    *,
+    time_s: float,
+    speed_m_s: float,
+    command_m_s: float,
+    tau_s: float,
+    ramp_m_s2: float,
+    demand_m_s: float | None = None,
+    step_s: float = 0.005,
+) -> float:
+    """How far a belt at ``speed`` travels in ``time_s`` (m) when commanded to
+    ``command``: the drive's demand ramps from ``demand`` (default: the belt's speed) at
+    ``ramp`` and the belt follows it through its first-order lag tau (9).  Stepped at
+    ``step_s`` (the lag integrated exactly over each step, the demand held), so within
+    a millimetre over a second's travel.
+
+    Raises:
+        ControllerError: non-positive tau, ramp or step.
+    """
+    if tau_s <= 0.0 or ramp_m_s2 <= 0.0 or step_s <= 0.0:
+        raise ControllerError("tau, ramp and step must be > 0")
+    speed = speed_m_s
+    demand = speed_m_s if demand_m_s is None else demand_m_s
+    travel = 0.0
+    steps = max(0, math.ceil(time_s / step_s - 1e-9))
+    for k in range(steps):
+        dt = min(step_s, time_s - k * step_s)
+        demand += max(-ramp_m_s2 * dt, min(ramp_m_s2 * dt, command_m_s - demand))
+        speed += (demand - speed) * (1.0 - math.exp(-dt / tau_s))
+        travel += speed * dt
+    return travel
+
+
+def time_to_travel_s(
+    *,
+    distance_m: float,
+    speed_m_s: float,
+    command_m_s: float,
+    tau_s: float,
+    ramp_m_s2: float,
+    limit_s: float,
+    step_s: float = 0.005,
+) -> float:
+    """How long a belt at ``speed`` commanded to ``command`` takes to travel
+    ``distance_m`` (s; as :func:`belt_travel_m`), at most ``limit_s``.
+
+    Raises:
+        ControllerError: non-positive tau, ramp or step.
+    """
+    if tau_s <= 0.0 or ramp_m_s2 <= 0.0 or step_s <= 0.0:
+        raise ControllerError("tau, ramp and step must be > 0")
+    demand = speed = speed_m_s
+    travel = elapsed = 0.0
+    while travel < distance_m and elapsed < limit_s:
+        demand += max(-ramp_m_s2 * step_s, min(ramp_m_s2 * step_s, command_m_s - demand))
+        speed += (demand - speed) * (1.0 - math.exp(-step_s / tau_s))
+        if speed <= 0.0 and demand <= 0.0:
+            return limit_s
+        travel += speed * step_s
+        elapsed += step_s
+    return min(elapsed, limit_s)
+
+
 def min_travel_m(
     *, time_s: float, speed_m_s: float, tau_s: float, decel_m_s2: float, v_min_m_s: float
 ) -> float:

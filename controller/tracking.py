@@ -43,6 +43,13 @@ class TrackedObject:
         triggered: its singulator set-point was planned.
         approached: it was seen upstream of E_D (never fire for one first seen beyond).
         source: ``"lav"`` or ``"lah"``, where its position comes from now.
+        ridden_offset_m: the offset when its trigger was planned (m): where its front
+            lay on the belt while it rode it.  After that the drum holds and pushes it
+            and the belt slides under it, so ``offset_m`` (still followed on the LAH)
+            no longer says where it lay on the belt; spacings to it use this.
+        length_m: its length (m), from its LAV profile and then LAH1's span while it is
+            alone in the array; ``None`` until measured.
+        length_source: ``"lav"`` or ``"lah"``.
     """
 
     ident: int
@@ -50,6 +57,29 @@ class TrackedObject:
     triggered: bool = False
     approached: bool = False
     source: str = "lav"
+    ridden_offset_m: float | None = None
+    length_m: float | None = None
+    length_source: str | None = None
+    _spans_m: list[float] = field(default_factory=list, repr=False)
+
+    @property
+    def belt_offset_m(self) -> float:
+        """Its front's place on the belt (m, against the belt position): the offset it
+        had while it rode the belt."""
+        return self.offset_m if self.ridden_offset_m is None else self.ridden_offset_m
+
+    def add_span(self, span_m: float) -> None:
+        """One poll of LAH1's span (leading - trailing + a pitch) while it is alone in
+        the array: its length is their mean from then on."""
+        self._spans_m.append(span_m)
+        self.length_m = sum(self._spans_m) / len(self._spans_m)
+        self.length_source = "lah"
+
+    def set_profile_length(self, length_m: float) -> None:
+        """Its LAV profile's length, used until LAH1 measures its span."""
+        if self.length_source != "lah":
+            self.length_m = length_m
+            self.length_source = "lav"
 
 
 @dataclass(kw_only=True)

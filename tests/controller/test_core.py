@@ -294,3 +294,54 @@ def test_with_lah1_empty_the_next_object_is_looked_for_at_its_first_beam(
     assert last.c1_speed_m_s == pytest.approx(expected, abs=1e-6)
     if lah_sighting:
         assert last.c1_speed_m_s > shown.c1_speed_m_s + 0.1
+
+
+def test_spacing_to_a_bird_held_at_the_drum_is_where_it_rode_the_belt() -> None:
+    """Bird A rides to E_D, is triggered and then held at the drum (0.55 m) while the belt
+    slides under it; bird B, 0.70 m behind A front to front on the belt, reaches the LAV
+    meanwhile.  The spacing record must read 0.70 m, not 0.70 m less the slide (what the
+    held bird's LAH offset would give), and the gap must use A's length from LAH1's span."""
+    cfg = config()
+    core = ControllerCore(config=cfg)
+    # A starts wholly past the LAV (its rear at 0.11 m), so the LAV sees only B
+    speed, a0, length, d_true, held_at = 0.3, 0.36, 0.25, 0.70, 0.55
+    latency = cfg.sensors.lah1.latency_s
+    spacings: list[dict[str, Any]] = []
+    for k in range(52):
+        now = k * T
+        seen_at = now - latency
+        ridden = a0 + speed * seen_at  # A's front had it stayed on the belt
+        a_front = min(ridden, held_at)
+        b_front = ridden - d_true
+        b_rear = b_front - length
+        lead = lah_beam_of(a_front)
+        rear = b_rear if b_front > 0.0 else a_front - length
+        trail = lah_beam_of(max(rear, 0.0)) if rear > -length else None
+        lav_x = cfg.sensors.lav.x_m
+        on_lav = b_front >= lav_x >= b_rear or a_front >= lav_x >= a_front - length
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(
+                    lah1=(lead, None if trail is None else trail + 1),
+                    lav=(1, 60) if on_lav else (None, None),
+                ),
+                c1=drive(speed, speed * now),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        if cmd.trigger is not None:
+            core.note_trigger_sent(at_s=cmd.trigger.fire_at_s)
+        spacings += [e for e in cmd.events if e["event"] == "spacing"]
+    assert core.triggers == 1
+    assert len(spacings) == 1
+    record = spacings[0]
+    slide = speed * record["at_s"] - (held_at - a0)  # belt under A since it was held
+    assert slide > 0.1  # the held bird's own offset would be this far off
+    # LAV onset: within half a poll's travel (10 mm) plus the LAH's quantization
+    assert record["spacing_m"] == pytest.approx(d_true, abs=0.015)
+    assert record["ahead_length_source"] == "lah"
+    assert record["ahead_length_m"] == pytest.approx(length, abs=0.006)
+    assert record["gap_m"] == pytest.approx(d_true - length, abs=0.02)
