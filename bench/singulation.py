@@ -401,7 +401,11 @@ def run_cell(out: Path, spec: dict[str, object]) -> dict[str, Any]:
     facts: dict[str, Any] = json.loads(metrics.read_text())["facts"]
     log = folder / "run" / "controller.log"
     lines = log.read_text(encoding="utf-8").splitlines() if log.exists() else []
-    facts["lost_logged"] = lost_logged([json.loads(line) for line in lines if line.startswith("{")])
+    events = [json.loads(line) for line in lines if line.startswith("{")]
+    facts["lost_logged"] = lost_logged(events)
+    facts["unlogged"] = unlogged_lost(
+        events, list(facts["cycle_times_s"]), cycle_s=float(facts["cycle_target_s"])
+    )
     return facts
 
 
@@ -417,6 +421,19 @@ def lost_logged(events: list[dict[str, Any]]) -> int:
     return sum(e["event"] == "cycle_lost" and e["cycle_started_at_s"] < last for e in events)
 
 
+def unlogged_lost(events: list[dict[str, Any]], cycles_s: list[float], *, cycle_s: float) -> int:
+    """Cycles (after the first) beyond 10 % of t_c with no ``cycle_lost`` logged for the
+    cycle the trigger before them started."""
+    sent = [e["at_s"] for e in events if e["event"] == "trigger_sent"]
+    logged = {round(e["cycle_started_at_s"], 6) for e in events if e["event"] == "cycle_lost"}
+    count = 0
+    for k, cycle in enumerate(cycles_s):
+        if k == 0 or abs(cycle - cycle_s) <= HELD_FRACTION * cycle_s or k >= len(sent):
+            continue
+        count += round(sent[k], 6) not in logged
+    return count
+
+
 def run_cell_in_process(spec: dict[str, object]) -> dict[str, Any]:
     """Run one cell with :func:`run_in_process`; its facts, keyed as the rig's."""
     with tempfile.TemporaryDirectory() as folder:
@@ -430,6 +447,7 @@ def run_cell_in_process(spec: dict[str, object]) -> dict[str, Any]:
         "presentations_at_s": facts.presentations_at_s,
         "lost_logged": lost_logged(facts.events),
         "c2_spacings_m": facts.c2_spacings_m,
+        "unlogged": unlogged_lost(facts.events, facts.cycle_times_s, cycle_s=plan.cycle_target_s),
     }
 
 
@@ -451,6 +469,7 @@ class Cell:
     lost_logged: int
     failed: int
     pitch_errors_m: list[float]
+    unlogged: int
 
     @property
     def held(self) -> bool:
@@ -526,14 +545,17 @@ def main() -> int:
                 lost_logged=sum(int(f.get("lost_logged", 0)) for f in ok),
                 failed=len(mine) - len(ok),
                 pitch_errors_m=[
-                    abs(x - C2_SPEED_M_S * cycle_s) for f in ok for x in f.get("c2_spacings_m", [])
+                    abs(x - C2_SPEED_M_S * cycle_s)
+                    for f in ok
+                    for x in list(f.get("c2_spacings_m", []))[1:]  # as the cycles: not the first
                 ],
+                unlogged=sum(int(f.get("unlogged", 0)) for f in ok),
             )
         )
     print(
         f"{'t_c s':>6} {'d m':>6} {'(15)':>5} {'obs':>4} {'pres':>9} "
         f"{'cyc p95 ms':>10} {'cyc max ms':>10} {'held':>5} {'lost>10%':>8} {'logged':>6} "
-        f"{'trig p95 mm':>11} {'C2 pitch max mm':>15}"
+        f"{'unlogged':>8} {'trig p95 mm':>11} {'C2 pitch max mm':>15}"
     )
     for cell in cells:
         env = cell.env
@@ -546,7 +568,7 @@ def main() -> int:
             f"{'in' if cell.inside else 'out':>4} {presented:>9} "
             f"{1000 * p95(errors) if errors else math.nan:10.0f} "
             f"{1000 * max(errors) if errors else math.nan:10.0f} "
-            f"{'yes' if cell.held else 'no':>5} {late:8d} {cell.lost_logged:6d} "
+            f"{'yes' if cell.held else 'no':>5} {late:8d} {cell.lost_logged:6d} {cell.unlogged:8d} "
             f"{1000 * p95(cell.triggers_m) if cell.triggers_m else math.nan:11.2f} "
             f"{1000 * max(cell.pitch_errors_m, default=math.nan):15.0f}"
             + (f"  ({cell.failed} runs failed)" if cell.failed else "")

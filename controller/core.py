@@ -1177,10 +1177,11 @@ class ControllerCore:
         sing = self.config.singulation
         if not (sing.use_law_14 and sing.blind_speed) or self._cycle_start_s is None:
             return sing.c1_speed_m_s
+        sighting = self._sighting_m(lah_empty=lah_empty)
         speed = blind_speed_m_s(
             elapsed_s=now - self._cycle_start_s,
             cycle_s=sing.cycle_s,
-            sighting_m=self._sighting_m(lah_empty=lah_empty),
+            sighting_m=sighting,
             tau_s=sing.tau_s,
             decel_m_s2=c1_decel_m_s2(self.config),
             v_min_m_s=sing.v_min_m_s,
@@ -1189,7 +1190,12 @@ class ControllerCore:
         )
         if speed is not None:
             return speed
-        if not self._cycle_lost:
+        # The cycle is lost to an object not yet seen once even one seen now, chased at
+        # v_max, would arrive beyond the band (logged once; until then it could still be
+        # held within it, and a seen object is judged by :meth:`_judge_cycle`).
+        left_s = sing.cycle_s - (now - self._cycle_start_s) - sighting_delay_s(self.config)
+        hopeless = sing.v_max_m_s * (left_s + CYCLE_BAND * sing.cycle_s) < sighting
+        if hopeless and not self._cycle_lost:
             self._cycle_lost = True
             events.append(
                 {

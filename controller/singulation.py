@@ -191,8 +191,9 @@ def belt_travel_m(
     for k in range(steps):
         dt = min(step_s, time_s - k * step_s)
         demand += max(-ramp_m_s2 * dt, min(ramp_m_s2 * dt, command_m_s - demand))
-        speed += (demand - speed) * (1.0 - math.exp(-dt / tau_s))
-        travel += speed * dt
+        decay = 1.0 - math.exp(-dt / tau_s)
+        travel += demand * dt + (speed - demand) * tau_s * decay
+        speed += (demand - speed) * decay
     return travel
 
 
@@ -218,10 +219,11 @@ def time_to_travel_s(
     travel = elapsed = 0.0
     while travel < distance_m and elapsed < limit_s:
         demand += max(-ramp_m_s2 * step_s, min(ramp_m_s2 * step_s, command_m_s - demand))
-        speed += (demand - speed) * (1.0 - math.exp(-step_s / tau_s))
-        if speed <= 0.0 and demand <= 0.0:
+        decay = 1.0 - math.exp(-step_s / tau_s)
+        travel += demand * step_s + (speed - demand) * tau_s * decay
+        speed += (demand - speed) * decay
+        if speed <= 1e-6 and demand <= 0.0:
             return limit_s
-        travel += speed * step_s
         elapsed += step_s
     return min(elapsed, limit_s)
 

@@ -345,3 +345,102 @@ def test_spacing_to_a_bird_held_at_the_drum_is_where_it_rode_the_belt() -> None:
     assert record["ahead_length_source"] == "lah"
     assert record["ahead_length_m"] == pytest.approx(length, abs=0.006)
     assert record["gap_m"] == pytest.approx(d_true - length, abs=0.02)
+
+
+@pytest.mark.parametrize("c2_pitch", [True, False])
+def test_c2_waits_at_the_pitch_for_a_bird_that_is_late(c2_pitch: bool) -> None:
+    """After a trigger no next bird comes: with ``c2_pitch`` C2 runs on to the pitch
+    (c2_speed x t_c from the landing) and then stands waiting for the next landing; without
+    it C2 runs on at its nominal speed.  C2 here follows its command at once."""
+    cfg = config(use_law_14=True, blind_speed=True, c2_pitch=c2_pitch)
+    sing = cfg.singulation
+    core = ControllerCore(config=cfg)
+    speed = 0.46
+    results = run_belt(core, polls=18, speed=speed, front0=0.2113)
+    fired = [c.trigger.fire_at_s for _, c in results if c.trigger is not None]
+    assert len(fired) == 1
+    c2_position, c2_speed = 0.0, sing.c2_speed_m_s
+    landing = fired[0] + sing.transfer_delay_s
+    at_landing = None
+    commands = []
+    for k in range(1, 80):
+        now = results[-1][0] + k * T
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(),
+                c1=drive(speed, speed * now),
+                c2=drive(c2_speed, c2_position),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        if at_landing is None and now >= landing:
+            at_landing = c2_position - c2_speed * (now - landing)
+        c2_speed = cmd.c2_speed_m_s
+        commands.append(c2_speed)
+        c2_position += c2_speed * T
+    assert at_landing is not None
+    travelled = c2_position - at_landing
+    pitch = sing.c2_speed_m_s * sing.cycle_s
+    if c2_pitch:
+        assert travelled == pytest.approx(pitch, abs=0.01)
+        assert commands[-10:] == [0.0] * 10  # standing, waiting for the next landing
+    else:
+        assert travelled > 2 * pitch
+        assert set(commands) == {sing.c2_speed_m_s}
+
+
+@pytest.mark.parametrize(("seen_after_s", "lost"), [(0.2, False), (0.68, True)])
+def test_a_bird_seen_too_late_for_its_cycle_is_logged_as_lost(
+    seen_after_s: float, lost: bool
+) -> None:
+    """After A's trigger LAH1 is empty; B enters it (front at its first beam, 0.5 m from
+    E_D) ``seen_after_s`` into the cycle, C1 following its commands through a lag of
+    0.25 s and a ramp of 4 m/s^2.  At 0.2 s the belt can still bring B by t_c (1 s):
+    nothing is logged for the cycle; at 0.68 s (still in time for the blind policy) even
+    2 m/s cannot bring it within 10 % of t_c, and ``cycle_lost`` (kind ``late``) is
+    logged once."""
+    cfg = config(use_law_14=True, blind_speed=True)
+    assert cfg.singulation.cycle_s == 1.0
+    core = ControllerCore(config=cfg)
+    speed = 0.46
+    results = run_belt(core, polls=18, speed=speed, front0=0.2113)
+    fired = [c.trigger.fire_at_s for _, c in results if c.trigger is not None]
+    assert len(fired) == 1
+    start = fired[0] + seen_after_s
+    events: list[dict[str, Any]] = []
+    now = results[-1][0]
+    belt, position, demand, command = speed, speed * now, speed, speed
+    b_at = None  # B's front on the belt: position offset
+    while now < fired[0] + 1.3:
+        for _ in range(40):  # the belt over one poll, 1 ms steps
+            demand += max(-0.004, min(0.004, command - demand))
+            belt += (demand - belt) * 0.001 / 0.25
+            position += belt * 0.001
+        now += T
+        if b_at is None and now >= start:
+            b_at = -position  # B's front at 0 m now
+        shown = None
+        if b_at is not None:
+            front = b_at + position - belt * cfg.sensors.lah1.latency_s
+            shown = (lah_beam_of(front), 1) if front < 0.5 else None
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(lah1=shown or (None, None)),
+                c1=drive(belt, position),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        command = cmd.c1_speed_m_s
+        if cmd.trigger is not None:
+            core.note_trigger_sent(at_s=cmd.trigger.fire_at_s)
+        events += [e for e in cmd.events if e["event"] == "cycle_lost"]
+    seen_lost = [e for e in events if e["cycle_started_at_s"] == pytest.approx(fired[0])]
+    if lost:
+        assert [e["kind"] for e in seen_lost] == ["late"]
+    else:
+        assert seen_lost == []

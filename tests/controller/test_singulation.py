@@ -14,6 +14,7 @@ from controller.singulation import (
     FrontEdgeEstimator,
     arrival_cap_m_s,
     baseline_trigger_due,
+    belt_travel_m,
     blind_speed_m_s,
     desired_speed_m_s,
     lag_aware_speed_m_s,
@@ -22,6 +23,7 @@ from controller.singulation import (
     predict_crossing_at_s,
     spacing_envelope,
     spacings_m,
+    time_to_travel_s,
 )
 
 PAPER = {"tau_s": 0.25, "mu": 0.5, "v_min_m_s": 0.05, "v_max_m_s": 2.0}
@@ -302,3 +304,41 @@ def test_arrival_cap_leaves_no_more_run_on_than_the_arrival_speed(
         after += belt * 0.001
     budget = _slow_down_travel_m(speed_m_s=arrival_m_s, target_m_s=0.05, time_s=1.2)
     assert after <= budget + 0.005  # a 1 ms step's travel and rounding of the model
+
+
+@pytest.mark.parametrize(("speed", "command", "time_s"), [(0.3, 1.5, 0.8), (1.2, 0.05, 1.0)])
+def test_belt_travel_is_the_first_order_lag_s_own_when_the_ramp_does_not_limit(
+    speed: float, command: float, time_s: float
+) -> None:
+    # (9) with a step of the command: x = u T + (v - u) tau (1 - exp(-T / tau))
+    tau = 0.25
+    exact = command * time_s + (speed - command) * tau * (1.0 - math.exp(-time_s / tau))
+    travel = belt_travel_m(
+        time_s=time_s, speed_m_s=speed, command_m_s=command, tau_s=tau, ramp_m_s2=1e6
+    )
+    assert travel == pytest.approx(exact, abs=0.002)
+
+
+def test_belt_travel_with_a_ramp_covers_less_when_speeding_up_and_more_when_slowing() -> None:
+    common = {"time_s": 0.6, "tau_s": 0.25}
+    up_free = belt_travel_m(speed_m_s=0.3, command_m_s=1.5, ramp_m_s2=1e6, **common)
+    up_ramp = belt_travel_m(speed_m_s=0.3, command_m_s=1.5, ramp_m_s2=4.0, **common)
+    down_free = belt_travel_m(speed_m_s=1.5, command_m_s=0.05, ramp_m_s2=1e6, **common)
+    down_ramp = belt_travel_m(speed_m_s=1.5, command_m_s=0.05, ramp_m_s2=4.0, **common)
+    # the ramp of 1.2 m/s at 4 m/s^2 takes 0.3 s: about half of it is lost (or kept)
+    assert up_free - up_ramp == pytest.approx(0.5 * 1.2 * 0.3, rel=0.35)
+    assert down_ramp - down_free == pytest.approx(0.5 * 1.45 * 0.3625, rel=0.35)
+    # a demand already at the command ramps no more
+    assert belt_travel_m(
+        speed_m_s=0.3, command_m_s=1.5, ramp_m_s2=4.0, demand_m_s=1.5, **common
+    ) == pytest.approx(up_free, abs=0.002)
+
+
+def test_time_to_travel_inverts_belt_travel() -> None:
+    kwargs = {"speed_m_s": 0.4, "command_m_s": 2.0, "tau_s": 0.25, "ramp_m_s2": 4.0}
+    t = time_to_travel_s(distance_m=0.8, limit_s=5.0, **kwargs)
+    assert belt_travel_m(time_s=t, **kwargs) == pytest.approx(0.8, abs=0.01)
+    # never there when it slows to a stop first: the limit
+    assert time_to_travel_s(
+        distance_m=5.0, speed_m_s=0.5, command_m_s=0.0, tau_s=0.25, ramp_m_s2=4.0, limit_s=3.0
+    ) == pytest.approx(3.0)
