@@ -1,7 +1,8 @@
 """Singulation over the spacing envelope: does the controller hold its cycle time?
 
     python bench/singulation.py [--cycles 0.6,0.8,1.0,1.2,1.5] [--spacings 9] [--seeds 3]
-                                [--birds 6] [--jobs 2] [--rig] [--out out/bench/singulation]
+                                [--birds 6] [--jobs 2] [--rig] [--c2-pitch]
+                                [--out out/bench/singulation]
 
 For every cycle time t_c and every front-to-front spacing d of a grid from below (15)'s
 d_min to above the observable envelope's d_max (controller/singulation.py,
@@ -11,11 +12,14 @@ core in this process (:func:`run_in_process`: the BL20 station model and the dri
 motion profiles between them, polls every 40 ms on a simulated clock, no sockets); with
 ``--rig`` through the whole rig in virtual time instead (``hilrig run --time virtual``:
 the production controller process, the emulated gateway and drives on their wires).
-Per cell it prints the cycle-time error of the cycles after the first (p95 and max of
-|t - t_c|, from the plant's truth of each presentation), the birds presented, the
-trigger error p95, the cycles the controller logged as lost, and whether d lies inside
-(15) and inside the observable envelope; and it draws both envelopes against t_c with
-each cell marked held (every cycle within 10 %) or not, as a PNG.
+Per cell (over its seeds) it prints the cycle-time error of the cycles after the first
+(p95 and max of |t - t_c|, from the plant's truth of each presentation), the birds
+presented, the cycles beyond 10 %, the ``cycle_lost`` records the controller logged and
+the lost cycles it did not log, the trigger error p95, C2's worst pitch error (how far C2
+moved between two landings against ``c2_speed x t_c``; in-process only), and whether d
+lies inside (15) and inside the observable envelope; and it draws both envelopes against
+t_c with each cell marked held (every cycle within 10 %) or not and the achieved
+envelope, as a PNG.  ``--c2-pitch`` runs the controller with ``singulation.c2_pitch``.
 
 The first cycle is left out: its start is the run's, not a presentation's. Bounded: at
 most ``--max-runs`` runs (default 400); a rig run has a 300 s wall-clock cap.
