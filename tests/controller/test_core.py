@@ -220,3 +220,227 @@ def test_an_object_first_seen_past_e_d_is_not_triggered() -> None:
     results = run_belt(core, polls=10, speed=0.3, front0=0.52)
     assert not any(c.trigger for _, c in results)
     assert any(e["event"] == "object_past_e_d" for _, c in results for e in c.events)
+
+
+def _blind_speed_by_hand(*, sighting_m: float, time_left_s: float, cfg: ControllerConfig) -> float:
+    """docs/controller.md "Holding the cycle": x = -a(tau + delta) + sqrt(a^2 (tau +
+    delta)^2 + 2a (D - v_min T)), written out here rather than taken from the code."""
+    sing = cfg.singulation
+    a = min(cfg.can.safe_stop_decel_m_s2, sing.mu * 9.80665)
+    delta = cfg.sensors.lav.latency_s + 2 * cfg.gateway.poll_period_s
+    a_tau = a * (sing.tau_s + delta)
+    slack = sighting_m - sing.v_min_m_s * time_left_s
+    return sing.v_min_m_s + (-a_tau + (a_tau**2 + 2 * a * slack) ** 0.5)
+
+
+@pytest.mark.parametrize("lah_sighting", [True, False])
+def test_with_lah1_empty_the_next_object_is_looked_for_at_its_first_beam(
+    lah_sighting: bool,
+) -> None:
+    """After a trigger, while LAH1 still shows the singulated object a new one can appear
+    only at the LAV (0.4 m from E_D); once LAH1 sees nothing, at its first beam (0.5 m),
+    so C1 may run faster while it waits."""
+    cfg = config(use_law_14=True, blind_speed=True, lah_sighting=lah_sighting)
+    core = ControllerCore(config=cfg)
+    speed = 0.46
+    results = run_belt(core, polls=18, speed=speed, front0=0.2113)
+    fired = [c.trigger.fire_at_s for _, c in results if c.trigger is not None]
+    assert len(fired) == 1
+    start = results[-1][0] + T
+    # the singulated object still in view, where the belt has carried it
+    front = 0.2113 + speed * (start - cfg.sensors.lah1.latency_s)
+    lead, trail = lah_beam_of(front), lah_beam_of(front - 0.2)
+    assert lead is not None
+    assert trail is not None
+    shown = core.step(
+        PollInputs(
+            now_s=start,
+            next_poll_at_s=start + T,
+            image=image(lah1=(lead, trail + 1)),
+            c1=drive(speed, speed * start),
+            c2=drive(0.46, 0.0),
+            singulator=drive(0.0, 0.0),
+        )
+    )
+    elapsed = start - fired[0]
+    lav_m = cfg.singulation.e_d_m - cfg.sensors.lav.x_m
+    expected_lav = _blind_speed_by_hand(
+        sighting_m=lav_m, time_left_s=cfg.singulation.cycle_s - elapsed, cfg=cfg
+    )
+    assert shown.c1_speed_m_s == pytest.approx(expected_lav, abs=1e-6)
+    empties = []
+    for k in (1, 2, 3):
+        now = start + k * T
+        empties.append(
+            (
+                now,
+                core.step(
+                    PollInputs(
+                        now_s=now,
+                        next_poll_at_s=now + T,
+                        image=image(),
+                        c1=drive(speed, speed * now),
+                        c2=drive(0.46, 0.0),
+                        singulator=drive(0.0, 0.0),
+                    )
+                ),
+            )
+        )
+    now, last = empties[-1]
+    sighting = 0.5 if lah_sighting else lav_m  # E_D 0.5 m, LAH1's first beam at 0
+    expected = _blind_speed_by_hand(
+        sighting_m=sighting, time_left_s=cfg.singulation.cycle_s - (now - fired[0]), cfg=cfg
+    )
+    assert last.c1_speed_m_s == pytest.approx(expected, abs=1e-6)
+    if lah_sighting:
+        assert last.c1_speed_m_s > shown.c1_speed_m_s + 0.1
+
+
+def test_spacing_to_a_bird_held_at_the_drum_is_where_it_rode_the_belt() -> None:
+    """Bird A rides to E_D, is triggered and then held at the drum (0.55 m) while the belt
+    slides under it; bird B, 0.70 m behind A front to front on the belt, reaches the LAV
+    meanwhile.  The spacing record must read 0.70 m, not 0.70 m less the slide (what the
+    held bird's LAH offset would give), and the gap must use A's length from LAH1's span."""
+    cfg = config()
+    core = ControllerCore(config=cfg)
+    # A starts wholly past the LAV (its rear at 0.11 m), so the LAV sees only B
+    speed, a0, length, d_true, held_at = 0.3, 0.36, 0.25, 0.70, 0.55
+    latency = cfg.sensors.lah1.latency_s
+    spacings: list[dict[str, Any]] = []
+    for k in range(52):
+        now = k * T
+        seen_at = now - latency
+        ridden = a0 + speed * seen_at  # A's front had it stayed on the belt
+        a_front = min(ridden, held_at)
+        b_front = ridden - d_true
+        b_rear = b_front - length
+        lead = lah_beam_of(a_front)
+        rear = b_rear if b_front > 0.0 else a_front - length
+        trail = lah_beam_of(max(rear, 0.0)) if rear > -length else None
+        lav_x = cfg.sensors.lav.x_m
+        on_lav = b_front >= lav_x >= b_rear or a_front >= lav_x >= a_front - length
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(
+                    lah1=(lead, None if trail is None else trail + 1),
+                    lav=(1, 60) if on_lav else (None, None),
+                ),
+                c1=drive(speed, speed * now),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        if cmd.trigger is not None:
+            core.note_trigger_sent(at_s=cmd.trigger.fire_at_s)
+        spacings += [e for e in cmd.events if e["event"] == "spacing"]
+    assert core.triggers == 1
+    assert len(spacings) == 1
+    record = spacings[0]
+    slide = speed * record["at_s"] - (held_at - a0)  # belt under A since it was held
+    assert slide > 0.1  # the held bird's own offset would be this far off
+    # LAV onset: within half a poll's travel (10 mm) plus the LAH's quantization
+    assert record["spacing_m"] == pytest.approx(d_true, abs=0.015)
+    assert record["ahead_length_source"] == "lah"
+    assert record["ahead_length_m"] == pytest.approx(length, abs=0.006)
+    assert record["gap_m"] == pytest.approx(d_true - length, abs=0.02)
+
+
+@pytest.mark.parametrize("c2_pitch", [True, False])
+def test_c2_waits_at_the_pitch_for_a_bird_that_is_late(c2_pitch: bool) -> None:
+    """After a trigger no next bird comes: with ``c2_pitch`` C2 runs on to the pitch
+    (c2_speed x t_c from the landing) and then stands waiting for the next landing; without
+    it C2 runs on at its nominal speed.  C2 here follows its command at once."""
+    cfg = config(use_law_14=True, blind_speed=True, c2_pitch=c2_pitch)
+    sing = cfg.singulation
+    core = ControllerCore(config=cfg)
+    speed = 0.46
+    results = run_belt(core, polls=18, speed=speed, front0=0.2113)
+    fired = [c.trigger.fire_at_s for _, c in results if c.trigger is not None]
+    assert len(fired) == 1
+    c2_position, c2_speed = 0.0, sing.c2_speed_m_s
+    landing = fired[0] + sing.transfer_delay_s
+    at_landing = None
+    commands = []
+    for k in range(1, 80):
+        now = results[-1][0] + k * T
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(),
+                c1=drive(speed, speed * now),
+                c2=drive(c2_speed, c2_position),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        if at_landing is None and now >= landing:
+            at_landing = c2_position - c2_speed * (now - landing)
+        c2_speed = cmd.c2_speed_m_s
+        commands.append(c2_speed)
+        c2_position += c2_speed * T
+    assert at_landing is not None
+    travelled = c2_position - at_landing
+    pitch = sing.c2_speed_m_s * sing.cycle_s
+    if c2_pitch:
+        assert travelled == pytest.approx(pitch, abs=0.01)
+        assert commands[-10:] == [0.0] * 10  # standing, waiting for the next landing
+    else:
+        assert travelled > 2 * pitch
+        assert set(commands) == {sing.c2_speed_m_s}
+
+
+@pytest.mark.parametrize(("seen_after_s", "lost"), [(0.2, False), (0.68, True)])
+def test_a_bird_seen_too_late_for_its_cycle_is_logged_as_lost(
+    seen_after_s: float, lost: bool
+) -> None:
+    """After A's trigger LAH1 is empty; B enters it (front at its first beam, 0.5 m from
+    E_D) ``seen_after_s`` into the cycle, C1 following its commands through a lag of
+    0.25 s and a ramp of 4 m/s^2.  At 0.2 s the belt can still bring B by t_c (1 s):
+    nothing is logged for the cycle; at 0.68 s (still in time for the blind policy) even
+    2 m/s cannot bring it within 10 % of t_c, and ``cycle_lost`` (kind ``late``) is
+    logged once."""
+    cfg = config(use_law_14=True, blind_speed=True)
+    assert cfg.singulation.cycle_s == 1.0
+    core = ControllerCore(config=cfg)
+    speed = 0.46
+    results = run_belt(core, polls=18, speed=speed, front0=0.2113)
+    fired = [c.trigger.fire_at_s for _, c in results if c.trigger is not None]
+    assert len(fired) == 1
+    start = fired[0] + seen_after_s
+    events: list[dict[str, Any]] = []
+    now = results[-1][0]
+    belt, position, demand, command = speed, speed * now, speed, speed
+    b_at = None  # B's front on the belt: position offset
+    while now < fired[0] + 1.3:
+        for _ in range(40):  # the belt over one poll, 1 ms steps
+            demand += max(-0.004, min(0.004, command - demand))
+            belt += (demand - belt) * 0.001 / 0.25
+            position += belt * 0.001
+        now += T
+        if b_at is None and now >= start:
+            b_at = -position  # B's front at 0 m now
+        shown = None
+        if b_at is not None:
+            front = b_at + position - belt * cfg.sensors.lah1.latency_s
+            shown = (lah_beam_of(front), 1) if front < 0.5 else None
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(lah1=shown or (None, None)),
+                c1=drive(belt, position),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        command = cmd.c1_speed_m_s
+        if cmd.trigger is not None:
+            core.note_trigger_sent(at_s=cmd.trigger.fire_at_s)
+        events += [e for e in cmd.events if e["event"] == "cycle_lost"]
+    seen_lost = [e for e in events if e["cycle_started_at_s"] == pytest.approx(fired[0])]
+    if lost:
+        assert [e["kind"] for e in seen_lost] == ["late"]
+    else:
+        assert seen_lost == []
