@@ -29,9 +29,9 @@ from importlib.metadata import PackageNotFoundError, version
 from types import FrameType, ModuleType
 
 from common.errors import RigError
-from rig.cli import canbus, fmu, gateway, plant, run, schema
+from rig.cli import campaign, canbus, fmu, gateway, plant, run, schema
 
-SUBCOMMANDS: tuple[ModuleType, ...] = (fmu, plant, run, gateway, canbus, schema)
+SUBCOMMANDS: tuple[ModuleType, ...] = (fmu, plant, run, campaign, gateway, canbus, schema)
 
 EXIT_PASSED = 0
 EXIT_FAILED = 1

@@ -1,4 +1,4 @@
-"""`hilrig schema scenario|controller|station`: the JSON Schema of a YAML file kind.
+"""`hilrig schema scenario|controller|station|campaign`: the JSON Schema of a YAML file kind.
 
 The schemas are pydantic's ``model_json_schema`` of the models that validate those
 files, so an editor (the YAML language server reads the ``# yaml-language-server:
@@ -16,12 +16,14 @@ from typing import Any
 
 from controller.config import ControllerConfig
 from emulators.bl20.station import StationSpec
+from rig.campaign.spec import campaign_file_schema
 from rig.plan.scenario import scenario_file_schema
 
 SCHEMAS: dict[str, Callable[[], dict[str, Any]]] = {
     "scenario": scenario_file_schema,
     "controller": ControllerConfig.model_json_schema,
     "station": StationSpec.model_json_schema,
+    "campaign": campaign_file_schema,
 }
 """File kind -> its schema; docs/schemas/<kind>.schema.json holds each."""
 
@@ -41,7 +43,7 @@ def schema_text(kind: str) -> str:
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "schema",
-        help="print the JSON Schema of a scenario, controller config or station file",
+        help="print the JSON Schema of a scenario, controller config, station or campaign file",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

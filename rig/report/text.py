@@ -21,6 +21,7 @@ REQUIREMENTS = {
     "real_time": "real time",
     "profile_error": "profile error (Fig. 4)",
     "platform_identified": "platform identified",
+    "campaign_complete": "every run judged",
 }
 # Display units: seconds as ms and metres as mm (the scale of the figures here).
 DISPLAY = {"s": ("ms", 1e3), "m": ("mm", 1e3), "1": ("", 1.0)}
