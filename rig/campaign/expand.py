@@ -221,17 +221,28 @@ class _Change:
 
 
 def compile_campaign(
-    path: Path, *, time: TimeMode | None = None, seed: int | None = None
+    path: Path,
+    *,
+    time: TimeMode | None = None,
+    seed: int | None = None,
+    samples: int | None = None,
 ) -> CompiledCampaign:
     """Every run of a campaign file, compiled. ``time``: the command line's ``--time``
-    (wins over the campaign's and the scenarios'); ``seed``: its ``--seed`` (replaces
-    ``random.seed``). Raises YamlValidationError listing every problem as
+    (wins over the campaign's and the scenarios'); ``seed`` and ``samples``: its
+    ``--seed`` and ``--samples`` (replace ``random.seed`` and ``random.samples``). Raises YamlValidationError listing every problem as
     ``file:line: field: reason``."""
     path = Path(path)
     campaign, lines = load_campaign(path)
-    if seed is not None and campaign.random is not None:
+    if campaign.random is not None and (seed is not None or samples is not None):
+        if samples is not None and samples < 1:
+            raise YamlValidationError(f"--samples {samples}: at least 1")
+        update = {"seed": seed, "samples": samples}
         campaign = campaign.model_copy(
-            update={"random": campaign.random.model_copy(update={"seed": seed})}
+            update={
+                "random": campaign.random.model_copy(
+                    update={k: v for k, v in update.items() if v is not None}
+                )
+            }
         )
     bases = [p for f in base_files(campaign, path=path, lines=lines) for p in load_plans(f)]
     mode = time or campaign.time

@@ -96,6 +96,13 @@ def register(subparsers: Any) -> None:
         help="the seed of the random axes instead of the file's random.seed",
     )
     parser.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        metavar="N",
+        help="N random samples instead of the file's random.samples",
+    )
+    parser.add_argument(
         "--dry-run", action="store_true", help="compile and list the runs; run nothing"
     )
     parser.add_argument(
@@ -144,7 +151,7 @@ def _short(value: Any) -> str:
 
 
 def run_campaign_command(args: argparse.Namespace) -> int:
-    campaign = compile_campaign(args.file, time=args.time, seed=args.seed)
+    campaign = compile_campaign(args.file, time=args.time, seed=args.seed, samples=args.samples)
     if args.dry_run:
         return list_runs(campaign)
     choice = choose_cluster(args, campaign)

@@ -76,7 +76,17 @@ def test_python_m_rig_is_hilrig() -> None:
 
     listed = commands(hilrig("--help", module="rig").stdout)
     assert listed == commands(hilrig("--help").stdout)
-    assert {"fmu", "plant", "run", "fat", "report", "gateway", "canbus", "schema"} <= set(listed)
+    assert {
+        "fmu",
+        "plant",
+        "run",
+        "fat",
+        "report",
+        "campaign",
+        "gateway",
+        "canbus",
+        "schema",
+    } <= set(listed)
 
 
 # ------------------------------------------------------------------------ exit codes
@@ -211,6 +221,7 @@ SHIPPED = {
     "controller": sorted((REPO / "controller" / "config").glob("*.yaml")),
     "station": sorted((REPO / "emulators" / "bl20" / "stations").glob("*.yaml"))
     + sorted((REPO / "scenarios").rglob("stations/*.yaml")),
+    "campaign": sorted((REPO / "campaigns").glob("*.yaml")),
 }
 
 
