@@ -108,6 +108,8 @@ def connect(choice: ClusterChoice) -> Iterator[Any]:
                 dashboard_address=choice.dashboard,
                 worker_dashboard_address=None,
                 silence_logs=logging.ERROR,
+                # each worker in a process group of its own: Ctrl-C reaches the campaign only
+                preload=["rig.campaign.worker_setup"],
             )
             stack.callback(_close, cluster)
             client = Client(cluster)  # type: ignore[no-untyped-call]

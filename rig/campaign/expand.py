@@ -229,8 +229,8 @@ def compile_campaign(
 ) -> CompiledCampaign:
     """Every run of a campaign file, compiled. ``time``: the command line's ``--time``
     (wins over the campaign's and the scenarios'); ``seed`` and ``samples``: its
-    ``--seed`` and ``--samples`` (replace ``random.seed`` and ``random.samples``). Raises YamlValidationError listing every problem as
-    ``file:line: field: reason``."""
+    ``--seed`` and ``--samples`` (replace ``random.seed`` and ``random.samples``).
+    Raises YamlValidationError listing every problem as ``file:line: field: reason``."""
     path = Path(path)
     campaign, lines = load_campaign(path)
     if campaign.random is not None and (seed is not None or samples is not None):
