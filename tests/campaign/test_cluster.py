@@ -39,7 +39,8 @@ WORKER = (sys.executable, "-m", "distributed.cli.dask_worker")
 # one run at a time; no nanny, so that the PID killed is the worker itself
 WORKER_OPTIONS = ("--host", "127.0.0.1", "--nthreads", "1", "--no-nanny", "--no-dashboard")
 
-pytestmark = pytest.mark.slow
+# each test is a campaign or two: 2-4 min at a load average of 11 on 2 cores
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 
 def write_campaign(tmp_path: Path) -> Path:
