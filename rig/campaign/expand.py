@@ -75,6 +75,9 @@ class CompiledCampaign:
     runs: tuple[CampaignRun, ...]
     # the parameter columns, in order, and which are swept (the report plots against them)
     columns: tuple[str, ...]
+    # the command line's --time, --seed and --samples it was compiled with (campaign.json
+    # keeps them, so that `hilrig report` compiles the same runs again)
+    options: Mapping[str, Any]
 
     @property
     def name(self) -> str:
@@ -288,7 +291,11 @@ def compile_campaign(
         raise YamlValidationError(f"{path}: the campaign plans no run")
     _check_expectations(campaign, runs, path=path, lines=lines)
     return CompiledCampaign(
-        campaign=campaign, path=path.resolve(), runs=tuple(runs), columns=_columns(campaign)
+        campaign=campaign,
+        path=path.resolve(),
+        runs=tuple(runs),
+        columns=_columns(campaign),
+        options={"time": None if time is None else time.value, "seed": seed, "samples": samples},
     )
 
 

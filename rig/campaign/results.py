@@ -157,6 +157,7 @@ def write_manifest(campaign: CompiledCampaign, *, out: Path) -> Path:
         "campaign": campaign.name,
         "file": str(campaign.path),
         "columns": list(campaign.columns),
+        "options": dict(campaign.options),
         "runs": [
             {"run_id": r.run_id, "digest": r.digest, "params": dict(r.params)}
             for r in campaign.runs

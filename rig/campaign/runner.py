@@ -124,6 +124,21 @@ def run_campaign(
             interrupted = True
         finally:
             show.end()
+    return _written(
+        campaign, out=out, errors=errors, interrupted=interrupted, ran=len(todo), skipped=skipped
+    )
+
+
+def _written(
+    campaign: CompiledCampaign,
+    *,
+    out: Path,
+    errors: dict[str, str],
+    interrupted: bool,
+    ran: int,
+    skipped: int,
+) -> CampaignOutcome:
+    """What the run folders hold, collected, judged and written."""
     results = collect(campaign, out=out, errors=errors)
     judgements = judge_campaign(campaign.campaign.expect, [r.outcome() for r in results])
     write_parquet(campaign, results, out=out)
@@ -133,10 +148,23 @@ def run_campaign(
         results=results,
         judgements=judgements,
         interrupted=interrupted,
-        ran=len(todo),
+        ran=ran,
         skipped=skipped,
         out=out,
     )
+
+
+def judge_folder(
+    campaign: CompiledCampaign, *, out: Path, rejudge: Callable[[Path], None]
+) -> CampaignOutcome:
+    """The campaign in ``out`` judged again without running anything: ``rejudge`` is
+    called on every finished run's folder first (``hilrig report`` re-evaluates it).
+    Raises RigError when ``out`` holds another campaign."""
+    check_folder(campaign, out=out, resume=True)
+    done = [r for r in campaign.runs if finished(r, out=out) is not None]
+    for run in done:
+        rejudge(out / run.run_id)
+    return _written(campaign, out=out, errors={}, interrupted=False, ran=0, skipped=len(done))
 
 
 def summary(outcome: CampaignOutcome) -> str:

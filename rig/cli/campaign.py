@@ -14,12 +14,14 @@ from typing import Any
 from common.errors import RigError
 from rig.campaign.cluster import ClusterChoice, default_workers, worker_name
 from rig.campaign.expand import CompiledCampaign, compile_campaign
-from rig.campaign.results import MARKER_FILE, Marker, RunTask
-from rig.campaign.runner import run_campaign, summary
+from rig.campaign.results import MARKER_FILE, Marker, RunTask, read_manifest
+from rig.campaign.runner import judge_folder, run_campaign, summary
 from rig.cli.execute import execute
+from rig.evaluate.evaluate import evaluate, write_metrics
 from rig.plan.plan import PLAN_FILE, RunPlan
 from rig.plan.scenario import TimeMode
 from rig.plant.simulate import ensure_fmu
+from rig.report.pages import write_run_report
 
 DESCRIPTION = """\
 Run a campaign: the runs a campaign file plans (its base scenarios x fault cases x
@@ -199,3 +201,33 @@ def run_task(task: RunTask) -> dict[str, Any]:
     )
     marker.write(folder)
     return dataclasses.asdict(marker)
+
+
+def is_campaign_folder(folder: Path) -> bool:
+    return read_manifest(folder) is not None
+
+
+def rebuild_campaign(folder: Path) -> int:
+    """`hilrig report OUT` on a campaign's folder: every finished run re-judged from its
+    recorded files, then the campaign's files rebuilt (its file compiled again with the
+    options campaign.json kept; a campaign that plans other runs now is refused)."""
+    manifest = read_manifest(folder)
+    assert manifest is not None
+    options = manifest.get("options") or {}
+    time_option = options.get("time")
+    campaign = compile_campaign(
+        Path(manifest["file"]),
+        time=None if time_option is None else TimeMode(time_option),
+        seed=options.get("seed"),
+        samples=options.get("samples"),
+    )
+    outcome = judge_folder(campaign, out=folder, rejudge=_rejudge)
+    print(summary(outcome))
+    print(folder / "report.html")
+    return 0 if outcome.passed else 1
+
+
+def _rejudge(run_folder: Path) -> None:
+    evaluation = evaluate(run_folder)
+    write_metrics(run_folder, evaluation)
+    write_run_report(run_folder, evaluation)

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import RigError
+from rig.cli import campaign
 from rig.cli.execute import execute, format_table
 from rig.evaluate.evaluate import evaluate, write_metrics
 from rig.evaluate.loaded import RunNotStartedError
@@ -107,7 +108,9 @@ def register(subparsers: Any) -> None:
     _add_run_options(fat)
     fat.set_defaults(func=run_suite)
     report = subparsers.add_parser("report", help="rebuild report.html from recorded files")
-    report.add_argument("folder", type=Path, help="a run folder or a suite folder")
+    report.add_argument(
+        "folder", type=Path, help="a run folder, a suite folder or a campaign's folder"
+    )
     report.set_defaults(func=rebuild_report)
 
 
@@ -215,6 +218,8 @@ def compile_suite(suite: Path) -> list[RunPlan]:
 
 def rebuild_report(args: argparse.Namespace) -> int:
     folder: Path = args.folder
+    if campaign.is_campaign_folder(folder):
+        return campaign.rebuild_campaign(folder)
     if (folder / "run.json").is_file():
         evaluation = evaluate(folder)
         write_metrics(folder, evaluation)

@@ -158,6 +158,12 @@ def test_local_cluster_interrupted_then_resumed(tmp_path: Path) -> None:
     assert all(r["passed"] for r in rows)
     assert len({r["worker"] for r in rows}) >= 2
     assert_junit(out)
+    # `hilrig report` on the campaign's folder re-judges its runs and rebuilds its files
+    (out / "campaign.parquet").unlink()
+    rebuilt = hilrig("report", str(out))
+    assert rebuilt.returncode == 0, rebuilt.stdout + rebuilt.stderr
+    assert "campaign: PASS" in rebuilt.stdout
+    assert_table_is_the_runs(out)
     # a run folder of a campaign is an ordinary run folder
     one = out / "0003_smoke"
     (one / "metrics.json").unlink()
