@@ -73,20 +73,22 @@ def key_measurements(campaign: CompiledCampaign) -> list[EveryRun]:
     return [e for e in campaign.campaign.expect if isinstance(e, EveryRun)]
 
 
-def _value(result: RunResult, measurement: str) -> float | None:
-    """The run's worst value of a measurement (its largest; None when not measured)."""
+def _value(result: RunResult, e: EveryRun) -> float | None:
+    """The run's worst value of the expectation's measurement (its largest against a
+    maximum, its smallest against a minimum alone; None when not measured)."""
     if result.status != FINISHED or result.metrics is None:
         return None
-    values = measured_values(result.metrics, measurement)
+    values = measured_values(result.metrics, e.measurement)
     if not values or any(v is None for v in values):
         return None
-    return max(v for v in values if v is not None)
+    present = [v for v in values if v is not None]
+    return max(present) if e.max is not None else min(present)
 
 
 def _margin(result: RunResult, e: EveryRun) -> float:
     """How far past its limits a run's value lies (positive: outside); +inf when the
     run has no value (a missing run is the worst of all)."""
-    v = _value(result, e.measurement)
+    v = _value(result, e)
     if v is None:
         return math.inf
     return max(-math.inf if e.max is None else v - e.max, -math.inf if e.min is None else e.min - v)
@@ -126,7 +128,9 @@ def _plots(campaign: CompiledCampaign, results: Sequence[RunResult], *, out: Pat
         axes = np.atleast_1d(axes)
         ax = axes[0]
         distinct = np.unique(x)
-        if len(distinct) <= MAX_CATEGORIES:
+        # a value per run (a continuous random axis) is binned; a sweep's few are not
+        continuous = labels is None and len(distinct) == len(x) and len(x) > 3
+        if len(distinct) <= MAX_CATEGORIES and not continuous:
             centres = distinct
             rates = [passed[x == v].mean() for v in distinct]
             width = 0.8 * (np.min(np.diff(distinct)) if len(distinct) > 1 else 1.0)
@@ -145,7 +149,7 @@ def _plots(campaign: CompiledCampaign, results: Sequence[RunResult], *, out: Pat
         if labels is not None:
             ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=7)
         for ax, e in zip(axes[1:], keys, strict=True):
-            ys = [_value(r, e.measurement) for r in results]
+            ys = [_value(r, e) for r in results]
             ok = [y is not None for y in ys]
             xs = x[np.asarray(ok, dtype=bool)]
             vals = np.asarray([y for y in ys if y is not None], dtype=float)
@@ -163,7 +167,7 @@ def _plots(campaign: CompiledCampaign, results: Sequence[RunResult], *, out: Pat
         fig.suptitle(f"against {column} (green: run passed, red: failed)", fontsize=9)
         paths.append(_save(plt, fig, out / f"plot_param_{p}.png"))
     for k, e in enumerate(keys):
-        measured = [v for v in (_value(r, e.measurement) for r in results) if v is not None]
+        measured = [v for v in (_value(r, e) for r in results) if v is not None]
         if not measured:
             continue
         fig, ax = plt.subplots(figsize=(5.5, 3.2))
@@ -191,9 +195,7 @@ def _run_row(result: RunResult, columns: Sequence[str], keys: Sequence[EveryRun]
     verdict = "PASS" if _passed(result) else "FAIL"
     status = "" if result.status == FINISHED else f" ({result.status})"
     cells = "".join(f"<td>{html.escape(_shown(result.run.params.get(c)))}</td>" for c in columns)
-    values = "".join(
-        f"<td class='value'>{_shown(_value(result, e.measurement))}</td>" for e in keys
-    )
+    values = "".join(f"<td class='value'>{_shown(_value(result, e))}</td>" for e in keys)
     note = html.escape(result.error or "")
     return (
         f"<tr class='{verdict.lower()}'><td>{link}</td>{cells}{values}"
