@@ -41,7 +41,14 @@ from rig.campaign.spec import (
     RandomAxis,
     load_campaign,
 )
-from rig.plan.plan import RunPlan, against_the_plan, compile_plan, controller_config, load_plans
+from rig.plan.plan import (
+    RunPlan,
+    against_the_plan,
+    compile_plan,
+    controller_config,
+    load_plans,
+    overrides_of,
+)
 from rig.plan.scenario import Scenario, TimeMode
 from rig.plan.yaml_source import Loc, YamlValidationError, dotted, error_path, line_of
 
@@ -417,7 +424,7 @@ def _compile_run(
             )
         raise _RunProblemsError(problems) from exc
     try:
-        controller = controller_config(scenario.controller, source=base.scenario_path, lines={})
+        controller = controller_config(overrides_of(scenario), source=base.scenario_path, lines={})
     except YamlValidationError as exc:
         raise _RunProblemsError([(_blame(changes, ("controller",)), str(exc))]) from exc
     plan = compile_plan(
@@ -429,6 +436,16 @@ def _compile_run(
     problems = [
         (_blame(changes, loc), f"{dotted(loc)}: {why}") for loc, why in against_the_plan(plan)
     ]
+    if plan.external_controller:
+        # each run of a campaign starts the rig's own controller: an external one would
+        # have to come up again for every run, by hand (docs/fat.md)
+        problems.append(
+            (
+                _blame(changes, ("controller",)),
+                "controller: external cannot run in a campaign (each run starts the rig's "
+                "own controller); use hilrig run --controller external for a FAT",
+            )
+        )
     if problems:
         raise _RunProblemsError(problems)
     return plan

@@ -196,3 +196,12 @@ def test_a_scenario_with_variants_gives_a_base_per_variant(tmp_path: Path) -> No
     runs = compile_campaign(campaign(tmp_path, "name: c\nscenarios: [v.yaml]\n")).runs
     assert [r.run_id for r in runs] == ["0000_smoke_a", "0001_smoke_b"]
     assert [r.plan.scenario.seed for r in runs] == [0, 5]
+
+
+def test_an_external_controller_is_refused(tmp_path: Path) -> None:
+    # each run starts the rig's own controller: a campaign cannot wait for a cabinet's
+    text = _error(
+        tmp_path,
+        f"name: c\nscenarios: [{SMOKE}]\nsweep:\n  - {{field: controller, values: [external]}}\n",
+    )
+    assert ":4: sweep[0]: controller: external cannot run in a campaign" in text
