@@ -15,6 +15,7 @@ Where each fact comes from:
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,7 +28,7 @@ from emulators.bl20.station import DoSlotSpec
 from rig.evaluate import analysis
 from rig.evaluate import metrics as m
 from rig.evaluate.loaded import RunData
-from rig.plan.scenario import PlatformIdentified, ProfileError, SensorAccuracy
+from rig.plan.scenario import C2Pitch, PlatformIdentified, ProfileError, SensorAccuracy
 
 # True slips shorter than this cannot show in 40 ms polls and are not counted as events.
 MIN_SLIP_EVENT_S = 0.04
@@ -122,6 +123,9 @@ class RunFacts:
     platforms: dict[float, PlatformFacts] = field(default_factory=dict)
     # Table IV's reading errors, by object
     accuracy: dict[int, analysis.ReadingErrors] = field(default_factory=dict)
+    # each bird laid on C2 after another: its landing instant and its pitch to the bird
+    # before it, settled (None: either no longer on C2 to tell)
+    c2_pitches: tuple[tuple[float, float | None], ...] = ()
 
     @property
     def cycle_times_s(self) -> list[float]:
@@ -152,6 +156,7 @@ class RunFacts:
             "trigger_target_m": self.trigger_target_m,
             "trigger_error_m": list(self.trigger_errors_m),
             "presentations_at_s": list(self.presentations_at_s),
+            "c2_pitches": [{"landed_at_s": t, "pitch_m": p} for t, p in self.c2_pitches],
             "cycle_target_s": self.cycle_target_s,
             "cycle_times_s": self.cycle_times_s,
             "first_fault_s": f.first_fault_s,
@@ -338,6 +343,40 @@ def presentations(data: RunData) -> list[float]:
     return [float(t[i]) for i in np.flatnonzero(np.diff(transfers) > 0) + 1]
 
 
+def c2_landings(data: RunData) -> list[tuple[float, int]]:
+    """Each instant an object came onto C2 (its ``on_c2`` truth rising), with its
+    object number, in time order."""
+    t = data.trace["plant_time_s"]
+    landings = []
+    for k in range(1, data.plan.n_objects + 1):
+        on_c2 = np.asarray(data.trace[f"obj{k}_on_c2"]).astype(np.int8)
+        landings += [(float(t[i]), k) for i in np.flatnonzero(np.diff(on_c2) > 0) + 1]
+    return sorted(landings)
+
+
+def c2_pitches(
+    data: RunData, *, settle_s: float, edge: str = "rear"
+) -> list[tuple[float, float | None]]:
+    """The pitch on C2 between each bird and the one laid before it, ``settle_s`` after
+    it landed (truth), from their ``edge`` ("rear" or "front"). None where either is no
+    longer on C2 then, or the run ended first: a pitch that cannot be told never passes."""
+    t = data.trace["plant_time_s"]
+    landings = c2_landings(data)
+    pitches: list[tuple[float, float | None]] = []
+    for (_, before), (landed_s, k) in itertools.pairwise(landings):
+        at_s = landed_s + settle_s
+        idx = int(np.searchsorted(t, at_s))
+        if idx >= len(t) or not (
+            bool(data.trace[f"obj{k}_on_c2"][idx]) and bool(data.trace[f"obj{before}_on_c2"][idx])
+        ):
+            pitches.append((landed_s, None))
+            continue
+        ahead = m.interpolate(t, data.trace[f"obj{before}_{edge}_m"], at_s)
+        behind = m.interpolate(t, data.trace[f"obj{k}_{edge}_m"], at_s)
+        pitches.append((landed_s, ahead - behind))
+    return pitches
+
+
 def fault_reaction(data: RunData) -> FaultReaction:
     """When the first fault started and the last ended, and when the controller showed
     its safe state, a sensor fault and its recovery at the interfaces."""
@@ -489,4 +528,13 @@ def run_facts(data: RunData) -> RunFacts:
         profiles=profiles,
         platforms=platforms,
         accuracy=accuracy_analyses(data),
+        c2_pitches=tuple(_c2_pitches(data)),
     )
+
+
+def _c2_pitches(data: RunData) -> list[tuple[float, float | None]]:
+    """The pitches as the scenario's first ``c2_pitch`` expectation reads them (how long
+    after each landing, between which edges); its defaults where it has none."""
+    wanted = next((e for e in data.plan.scenario.expect if isinstance(e, C2Pitch)), None)
+    e = wanted or C2Pitch(kind="c2_pitch", pitch_m=1.0, max_error_m=1.0)
+    return c2_pitches(data, settle_s=e.settle_s, edge=e.between[:-1])

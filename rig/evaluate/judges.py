@@ -18,6 +18,7 @@ from rig.evaluate.facts import RunFacts
 from rig.evaluate.measurements import Judgement, Measurement, count
 from rig.plan.scenario import (
     AllPresented,
+    C2Pitch,
     CycleTime,
     Expectation,
     NoFalseSlipAlarm,
@@ -139,6 +140,28 @@ def cycle_time(e: CycleTime, facts: RunFacts) -> Judgement:
             ),
         ]
     return Judgement(kind=e.kind, measurements=tuple(measurements), why=e.why)
+
+
+def c2_pitch(e: C2Pitch, facts: RunFacts) -> Judgement:
+    pitches = [p for _, p in facts.c2_pitches]
+    told = [p for p in pitches if p is not None]
+    errors = [abs(p - e.pitch_m) for p in told]
+    return Judgement(
+        kind=e.kind,
+        measurements=(
+            count("pitches", len(pitches), low=1),
+            # a pitch that could not be told (a bird gone from C2 before it settled)
+            count("pitches_not_told", len(pitches) - len(told), high=0),
+            Measurement(
+                name="worst_abs_error",
+                unit="m",
+                value=max(errors, default=None),
+                high=e.max_error_m,
+                values=tuple(told),
+            ),
+        ),
+        why=e.why,
+    )
 
 
 def all_presented(e: AllPresented, facts: RunFacts) -> Judgement:
@@ -398,6 +421,7 @@ JUDGES: dict[str, Callable[[Any, RunFacts], Judgement]] = {
     "profile_error": profile_error,
     "platform_identified": platform_identified,
     "sensor_accuracy": sensor_accuracy,
+    "c2_pitch": c2_pitch,
 }
 
 

@@ -147,6 +147,20 @@ class CycleTime(_Expect):
     lost_max: int = Field(default=0, ge=0)
 
 
+class C2Pitch(_Expect):
+    """The birds' pitch on C2 (the line downstream of the singulator): between each bird
+    and the one laid before it, ``settle_s`` after it landed (both riding C2 then),
+    every one within ``max_error_m`` of ``pitch_m``. ``between``: rear to rear (the drum
+    lays every bird's rear at one place, so this is C2's travel between two landings)
+    or front to front (that plus the difference of the two birds' lengths)."""
+
+    kind: Literal["c2_pitch"]
+    pitch_m: Positive
+    max_error_m: Positive
+    settle_s: NonNegative = 0.3
+    between: Literal["rears", "fronts"] = "rears"
+
+
 class AllPresented(_Expect):
     kind: Literal["all_presented"]
     count: int = Field(ge=1)
@@ -220,6 +234,7 @@ Expectation = Annotated[
     | NoFalseSlipAlarm
     | TriggerError
     | CycleTime
+    | C2Pitch
     | AllPresented
     | SafeState
     | Recovery
