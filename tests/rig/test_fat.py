@@ -9,6 +9,7 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import pytest
 import yaml
 
 from controller.config import PACKAGED_PLANT_CONFIG, endpoint_free, load_config
@@ -26,6 +27,9 @@ def _hilrig(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+# real time, judged by the rig's real-time health (plant lag p99 7.5 ms against 5 ms
+# beside other tests under load); ci/check runs it one at a time
+@pytest.mark.realtime
 def test_fat_writes_junit_and_a_summary_and_report_rebuilds_it(tmp_path: Path) -> None:
     suite = tmp_path / "suite"
     suite.mkdir()

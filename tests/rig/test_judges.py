@@ -34,6 +34,7 @@ from rig.evaluate.judges import (
 from rig.evaluate.measurements import Judgement, Measurement, count
 from rig.plan.scenario import (
     AllPresented,
+    C2Pitch,
     CycleTime,
     Expectation,
     NoFalseSlipAlarm,
@@ -680,6 +681,7 @@ EXAMPLES: dict[str, Any] = {
     "trigger_error": TriggerError(kind="trigger_error", max_m=0.02),
     "cycle_time": CycleTime(kind="cycle_time", target_s=1.0, max_error_s=0.1),
     "all_presented": AllPresented(kind="all_presented", count=1),
+    "c2_pitch": C2Pitch(kind="c2_pitch", pitch_m=0.46, max_error_m=0.023),
     "safe_state": SafeState(kind="safe_state", within_s=0.25),
     "sensor_fault": SensorFault(kind="sensor_fault", within_s=0.25),
     "recovery": Recovery(kind="recovery", within_s=0.5),

@@ -16,6 +16,11 @@ from rig.plan.plan import load_plan
 from rig.run.runner import run_plan
 
 REPO = Path(__file__).resolve().parents[2]
+# real-time closed-loop runs: beside another test on a 2-core machine the inert
+# controller's start-up (its SDO configuration) timed out and it exited before it came
+# up (3 of 12 under -n 2 at load 9); ci/check runs these one at a time
+pytestmark = pytest.mark.realtime
+
 REACTIONS = {"safe_state", "sensor_fault", "recovery"}
 FAULT_SCENARIOS = sorted(
     path

@@ -191,6 +191,9 @@ def test_interrupted_rig_stops_the_controller_and_says_so(
     assert (out / "report.html").is_file()
 
 
+# real time: the rig must flush its first trace batch within a second of running (under
+# -n 2 at load 9 it had not); ci/check runs it one at a time
+@pytest.mark.realtime
 def test_killed_rig_takes_the_controller_with_it(tmp_path: Path) -> None:
     out = tmp_path / "run"
     rig = _start_rig(out)
