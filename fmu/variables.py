@@ -132,6 +132,14 @@ VARIABLES: tuple[Var, ...] = (
     _r("c2_tau_s", P, 0.25, "s", "C2 first-order time constant"),
     _r("c2_initial_speed_m_s", P, 0.0, "m/s", "C2 belt speed at t = 0"),
     _r("c2_entry_m", P, 3.2, "m", "x where a transferred object's rear lands on C2"),
+    _r(
+        "c2_end_m",
+        P,
+        0.0,
+        "m",
+        "x where C2 ends: an object whose rear passes it has left the modelled length and "
+        "its slot is free for the next (0: C2 has no end)",
+    ),
     _r("gravity_m_s2", P, 9.81, "m/s2", "Gravitational acceleration g"),
     _r("c1_speed_cmd_m_s", IN, 0.0, "m/s", "C1 speed command u(t)"),
     _r("c2_speed_cmd_m_s", IN, 0.0, "m/s", "C2 speed command u(t)"),
@@ -193,6 +201,38 @@ VARIABLES: tuple[Var, ...] = (
         "Voluntary walking speed relative to the surface (live objects)",
         per="object",
     ),
+    # --- slot reuse (docs/plant.md "Slots"): the next object of a stream, placed in a
+    # free slot when obj{k}_place counts up by one
+    _i(
+        "obj{k}_place",
+        IN,
+        0,
+        "Slot reuse: count up by one to place the next object (obj{k}_next_*) in this "
+        "free slot",
+        per="object",
+    ),
+    _i("obj{k}_next_shape", IN, 2, "Next object: shape code (as obj{k}_shape)", per="object"),
+    _r("obj{k}_next_length_m", IN, 0.25, "m", "Next object: length", per="object"),
+    _r("obj{k}_next_height_m", IN, 0.2, "m", "Next object: height", per="object"),
+    _r("obj{k}_next_mass_kg", IN, 2.0, "kg", "Next object: mass", per="object"),
+    _r("obj{k}_next_mu_s", IN, 0.6, "1", "Next object: static friction coefficient", per="object"),
+    _r("obj{k}_next_mu_k", IN, 0.5, "1", "Next object: kinetic friction coefficient", per="object"),
+    _r(
+        "obj{k}_next_x0_m",
+        IN,
+        0.0,
+        "m",
+        "Next object: front position where it is placed (upstream of every line array)",
+        per="object",
+    ),
+    _b(
+        "obj{k}_in_use",
+        OUT,
+        False,
+        "Truth: the slot holds an object within the modelled length",
+        per="object",
+    ),
+    _i("obj{k}_placed", OUT, 0, "Truth: objects placed in this slot since t = 0", per="object"),
     _r("obj{k}_front_m", OUT, 0.0, "m", "Truth: downstream-most point", per="object"),
     _r("obj{k}_rear_m", OUT, 0.0, "m", "Truth: upstream-most point", per="object"),
     _r("obj{k}_speed_m_s", OUT, 0.0, "m/s", "Truth: object speed", per="object"),

@@ -20,6 +20,7 @@ static void mark_objects(const LineArray *la, unsigned char *blocked, const Obje
     for (k = 0; k < n_objects; ++k) {
         const Object *o = &objects[k];
         const double rear = o->front_m - o->length_m;
+        if (!o->in_use) continue; /* a free slot: nothing there */
         if (la->vertical) {
             /* beams y0 + (i-1) pitch at x: blocked from the silhouette's bottom to its top */
             const double top = object_top_m(o, la->x_m - rear);

@@ -159,6 +159,22 @@ static int check_parameters(const ModelState *s, char *err, size_t err_size) {
     if (s->r[R_C2_TAU_S] <= 0.0) FAIL("c2_tau_s = %g must be > 0", s->r[R_C2_TAU_S]);
     if (s->r[R_C2_ENTRY_M] < s->r[R_C1_END_M])
         FAIL("c2_entry_m = %g must be >= c1_end_m = %g", s->r[R_C2_ENTRY_M], s->r[R_C1_END_M]);
+    if (s->r[R_C2_END_M] != 0.0) {
+        /* off the end of C2 no array may see an object: its slot is reused then */
+        int a;
+        if (s->r[R_C2_END_M] <= s->r[R_C2_ENTRY_M])
+            FAIL("c2_end_m = %g must be 0 (no end) or beyond c2_entry_m = %g",
+                 s->r[R_C2_END_M], s->r[R_C2_ENTRY_M]);
+        for (a = 0; a < PLANT_NUM_ARRAYS; ++a) {
+            const double last_m = s->r[R_ARR_X_M(a)] +
+                                  (a == ARR_LAV ? 0.0 : (s->i[I_ARR_BEAMS(a)] - 1) *
+                                                            s->r[R_ARR_PITCH_M(a)]);
+            if (s->r[R_C2_END_M] <= last_m)
+                FAIL("c2_end_m = %g must lie beyond %s's last beam (x = %g m): an object "
+                     "that left C2 must be out of every array's sight",
+                     s->r[R_C2_END_M], REAL_NAMES[R_ARR_X_M(a)], last_m);
+        }
+    }
     if (s->r[R_GRAVITY_M_S2] <= 0.0) FAIL("gravity_m_s2 = %g must be > 0", s->r[R_GRAVITY_M_S2]);
     if (s->r[R_PLATFORM_MASS_KG] <= 0.0)
         FAIL("platform_mass_kg = %g must be > 0", s->r[R_PLATFORM_MASS_KG]);
@@ -173,6 +189,8 @@ static int check_parameters(const ModelState *s, char *err, size_t err_size) {
     return check_objects(s, err, err_size) && check_arrays(s, err, err_size);
 }
 
+static int check_placement(const ModelState *s, int k, char *err, size_t err_size);
+
 int model_check_inputs(const ModelState *s, char *err, size_t err_size) {
     int a, k;
     if (!isfinite(s->r[R_C1_SPEED_CMD_M_S]))
@@ -185,6 +203,9 @@ int model_check_inputs(const ModelState *s, char *err, size_t err_size) {
     for (k = 0; k < PLANT_MAX_OBJECTS; ++k) {
         if (!isfinite(s->r[R_OBJ_WALK_SPEED_M_S(k)]))
             FAIL("%s is not finite", REAL_NAMES[R_OBJ_WALK_SPEED_M_S(k)]);
+    }
+    for (k = 0; k < PLANT_MAX_OBJECTS; ++k) {
+        if (!check_placement(s, k, err, err_size)) return 0;
     }
     for (a = 0; a < PLANT_NUM_ARRAYS; ++a) {
         const int beams = s->i[I_ARR_BEAMS(a)];
@@ -238,13 +259,16 @@ void model_write_outputs(ModelState *s) {
     s->i[I_SINGULATOR_TRANSFERS] = s->drum.transfers;
     for (k = 0; k < PLANT_MAX_OBJECTS; ++k) {
         const Object *o = &s->obj[k];
+        /* a slot whose object left the end of C2 shows where it left, at rest, on C2 */
         const int used = k < s->n_objects;
         s->r[R_OBJ_FRONT_M(k)] = used ? o->front_m : 0.0;
         s->r[R_OBJ_REAR_M(k)] = used ? o->front_m - o->length_m : 0.0;
-        s->r[R_OBJ_SPEED_M_S(k)] = used ? o->speed_m_s : 0.0;
-        s->b[B_OBJ_SLIPPING(k)] = used && !o->sticking;
+        s->r[R_OBJ_SPEED_M_S(k)] = used && o->in_use ? o->speed_m_s : 0.0;
+        s->b[B_OBJ_SLIPPING(k)] = used && o->in_use && !o->sticking;
         s->b[B_OBJ_ON_C2(k)] = used && o->on_c2;
-        s->b[B_OBJ_HELD(k)] = used && o->held;
+        s->b[B_OBJ_HELD(k)] = used && o->in_use && o->held;
+        s->b[B_OBJ_IN_USE(k)] = used && o->in_use;
+        s->i[I_OBJ_PLACED(k)] = o->placed;
     }
     for (a = 0; a < PLANT_NUM_ARRAYS; ++a) {
         s->i[I_ARR_LEADING_BEAM(a)] = s->la[a].leading_beam;
@@ -263,7 +287,7 @@ static void platform_load(const ModelState *s, double *mass_kg, double *force_N)
     *force_N = 0.0;
     for (k = 0; k < s->n_objects; ++k) {
         const Object *o = &s->obj[k];
-        if (o->on_c2) continue;
+        if (!o->in_use || o->on_c2) continue;
         if (o->sticking || o->shape == SHAPE_ROD) {
             *mass_kg += o->mass_kg;
         } else {
@@ -292,7 +316,7 @@ static double platform_settle_sticking(ModelState *s, double *mass_kg, double *f
                                *mass_kg, *force_N);
         for (k = 0; k < s->n_objects; ++k) {
             Object *o = &s->obj[k];
-            if (!o->on_c2 && o->sticking && !object_can_stick(o, accel, g)) {
+            if (o->in_use && !o->on_c2 && o->sticking && !object_can_stick(o, accel, g)) {
                 o->sticking = 0;
                 changed = 1;
             }
@@ -340,6 +364,8 @@ int model_initialize(ModelState *s, char *err, size_t err_size) {
         o->speed_m_s = (s->i[I_SURFACE] == 1 ? 0.0 : s->c1.speed_m_s) +
                        s->r[R_OBJ_WALK_SPEED_M_S(k)];
         o->sticking = 1;
+        o->in_use = k < s->n_objects;
+        o->placed = s->i[I_OBJ_PLACE(k)]; /* the count a placement moves on from */
     }
     if (s->i[I_SURFACE] == 1) {
         s->platform.accel_m_s2 = platform_settle_sticking(s, &mass_kg, &force_N);
@@ -381,6 +407,7 @@ int model_initialize(ModelState *s, char *err, size_t err_size) {
 
 static void substep(ModelState *s, double h_s) {
     const double g = s->r[R_GRAVITY_M_S2];
+    const double c2_end_m = s->r[R_C2_END_M];
     SurfaceMotion c1, c2, plat;
     const SurfaceMotion *surface;
     double mass_kg = 0.0, force_N = 0.0;
@@ -409,7 +436,14 @@ static void substep(ModelState *s, double h_s) {
     surface = s->i[I_SURFACE] == 1 ? &plat : &c1;
     for (k = 0; k < s->n_objects; ++k) {
         Object *o = &s->obj[k];
+        if (!o->in_use) continue;
         object_step(o, o->on_c2 ? &c2 : surface, s->r[R_OBJ_WALK_SPEED_M_S(k)], g, h_s);
+        if (o->on_c2 && c2_end_m > 0.0 && o->front_m - o->length_m >= c2_end_m) {
+            /* left the modelled length off the end of C2: the slot is free */
+            o->in_use = 0;
+            o->speed_m_s = 0.0;
+            continue;
+        }
         if (!o->on_c2 && s->i[I_SURFACE] == 0 && o->shape != SHAPE_ROD &&
             o->front_m >= s->drum.x_m) {
             o->front_m = s->drum.x_m;
@@ -424,10 +458,96 @@ static void substep(ModelState *s, double h_s) {
     scan_due_arrays(s);
 }
 
+/* ---- slot reuse (docs/plant.md "Slots"): obj<k>_place counted up by one puts the
+ * next object (obj<k>_next_*) into slot k, which must be free: never used, or its
+ * object has left the modelled length off the end of C2 (c2_end_m), where no line
+ * array sees it and the drum does not hold it. model_check_inputs refuses the rest. */
+
+static double upstream_of_arrays_m(const ModelState *s) {
+    double x = s->r[R_ARR_X_M(0)];
+    int a;
+    for (a = 1; a < PLANT_NUM_ARRAYS; ++a)
+        if (s->r[R_ARR_X_M(a)] < x) x = s->r[R_ARR_X_M(a)];
+    return x;
+}
+
+static int check_placement(const ModelState *s, int k, char *err, size_t err_size) {
+    const Object *o = &s->obj[k];
+    const int shape = s->i[I_OBJ_NEXT_SHAPE(k)];
+    const double length = s->r[R_OBJ_NEXT_LENGTH_M(k)], height = s->r[R_OBJ_NEXT_HEIGHT_M(k)];
+    const double mass = s->r[R_OBJ_NEXT_MASS_KG(k)];
+    const double mu_s = s->r[R_OBJ_NEXT_MU_S(k)], mu_k = s->r[R_OBJ_NEXT_MU_K(k)];
+    const double x0 = s->r[R_OBJ_NEXT_X0_M(k)];
+    const double first_array_m = upstream_of_arrays_m(s);
+    const int place = s->i[I_OBJ_PLACE(k)];
+    int j;
+    if (place == o->placed) return 1;
+    if (place != o->placed + 1)
+        FAIL("%s = %d must count up by one from %d", INTEGER_NAMES[I_OBJ_PLACE(k)], place,
+             o->placed);
+    if (s->i[I_SURFACE] != 0)
+        FAIL("%s: slots are reused on conveyor C1 only (surface = 0)",
+             INTEGER_NAMES[I_OBJ_PLACE(k)]);
+    if (o->in_use)
+        FAIL("%s: slot %d still holds an object (front %g m%s): a slot is reused only once its "
+             "object has left the end of C2 (c2_end_m = %g)",
+             INTEGER_NAMES[I_OBJ_PLACE(k)], k + 1, o->front_m,
+             o->held ? ", held at the drum" : (o->on_c2 ? ", on C2" : ", on C1"),
+             s->r[R_C2_END_M]);
+    if (shape < SHAPE_BOX || shape > SHAPE_BROILER)
+        FAIL("%s = %d is not a shape of a placed object (0 box, 1 triangle, 2 broiler)",
+             INTEGER_NAMES[I_OBJ_NEXT_SHAPE(k)], shape);
+    if (!(length > 0.0)) FAIL("%s = %g must be > 0", REAL_NAMES[R_OBJ_NEXT_LENGTH_M(k)], length);
+    if (!(height > 0.0)) FAIL("%s = %g must be > 0", REAL_NAMES[R_OBJ_NEXT_HEIGHT_M(k)], height);
+    if (!(mass >= 0.0))
+        FAIL("%s = %g must be >= 0 (a mass)", REAL_NAMES[R_OBJ_NEXT_MASS_KG(k)], mass);
+    if (!(mu_s >= 0.0)) FAIL("%s = %g must be >= 0", REAL_NAMES[R_OBJ_NEXT_MU_S(k)], mu_s);
+    if (!(mu_k >= 0.0 && mu_k <= mu_s))
+        FAIL("%s = %g must lie in [0, %s = %g]", REAL_NAMES[R_OBJ_NEXT_MU_K(k)], mu_k,
+             REAL_NAMES[R_OBJ_NEXT_MU_S(k)], mu_s);
+    if (!(x0 < first_array_m))
+        FAIL("%s = %g must lie upstream of every line array (the first at x = %g m): a "
+             "placed object enters the sensors from upstream",
+             REAL_NAMES[R_OBJ_NEXT_X0_M(k)], x0, first_array_m);
+    for (j = 0; j < s->n_objects; ++j) {
+        const Object *other = &s->obj[j];
+        if (j == k || !other->in_use || other->on_c2 || other->shape == SHAPE_ROD) continue;
+        if (x0 - length < other->front_m && other->front_m - other->length_m < x0)
+            FAIL("%s = %g (length %g) overlaps object %d (front %g m, length %g)",
+                 REAL_NAMES[R_OBJ_NEXT_X0_M(k)], x0, length, j + 1, other->front_m,
+                 other->length_m);
+    }
+    return 1;
+}
+
+static void place_objects(ModelState *s) {
+    int k;
+    for (k = 0; k < PLANT_MAX_OBJECTS; ++k) {
+        Object *o = &s->obj[k];
+        const int placed = o->placed;
+        if (s->i[I_OBJ_PLACE(k)] == placed) continue;
+        memset(o, 0, sizeof(*o));
+        o->shape = (Shape)s->i[I_OBJ_NEXT_SHAPE(k)];
+        o->length_m = s->r[R_OBJ_NEXT_LENGTH_M(k)];
+        o->height_m = s->r[R_OBJ_NEXT_HEIGHT_M(k)];
+        o->mass_kg = s->r[R_OBJ_NEXT_MASS_KG(k)];
+        o->mu_s = s->r[R_OBJ_NEXT_MU_S(k)];
+        o->mu_k = s->r[R_OBJ_NEXT_MU_K(k)];
+        o->front_m = s->r[R_OBJ_NEXT_X0_M(k)];
+        o->speed_m_s = s->c1.speed_m_s + s->r[R_OBJ_WALK_SPEED_M_S(k)];
+        o->sticking = object_can_stick(o, conveyor_accel(&s->c1, s->r[R_C1_SPEED_CMD_M_S]),
+                                       s->r[R_GRAVITY_M_S2]);
+        o->in_use = 1;
+        o->placed = placed + 1;
+        if (k >= s->n_objects) s->n_objects = k + 1;
+    }
+}
+
 void model_do_step(ModelState *s, double h_s) {
     const double end_s = s->time_s + h_s;
     const double step_s = s->r[R_STEP_INTERNAL_S];
     read_array_inputs(s);
+    place_objects(s);
     /* 1e-12 s: the remainder left by rounding; never take a step shorter than that */
     while (end_s - s->time_s > 1e-12) {
         const double remaining_s = end_s - s->time_s;

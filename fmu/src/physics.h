@@ -53,6 +53,8 @@ typedef struct {
     int sticking;  /* 1 while static friction holds it to its surface */
     int on_c2;     /* 0 on C1 (or the platform), 1 after the singulator moved it */
     int held;      /* 1 while the drum stops it at the C1 end */
+    int in_use;    /* 1 while the slot holds an object within the modelled length */
+    int placed;    /* objects placed in this slot by slot reuse (obj<k>_place) */
 } Object;
 
 /* Height of the silhouette at local coordinate u_m from the rear (0..length), or a

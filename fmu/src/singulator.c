@@ -20,7 +20,7 @@ void singulator_step(Singulator *d, double speed_rad_s, double h_s, Object *obje
         best = -1;
         for (k = 0; k < n_objects; ++k) {
             Object *o = &objects[k];
-            if (o->on_c2 || o->shape == SHAPE_ROD) continue;
+            if (!o->in_use || o->on_c2 || o->shape == SHAPE_ROD) continue;
             if (o->front_m < d->x_m - d->reach_m) continue;
             if (best < 0 || o->front_m > objects[best].front_m) best = k;
         }
