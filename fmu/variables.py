@@ -207,8 +207,7 @@ VARIABLES: tuple[Var, ...] = (
         "obj{k}_place",
         IN,
         0,
-        "Slot reuse: count up by one to place the next object (obj{k}_next_*) in this "
-        "free slot",
+        "Slot reuse: count up by one to place the next object (obj{k}_next_*) in this free slot",
         per="object",
     ),
     _i("obj{k}_next_shape", IN, 2, "Next object: shape code (as obj{k}_shape)", per="object"),

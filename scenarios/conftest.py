@@ -40,11 +40,30 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         help="folder for the scenario runs' files (default out/scenarios)",
     )
     parser.addoption(
+        "--scenario-max-s",
+        default=str(MAX_SUITE_DURATION_S),
+        help="deselect scenarios longer than this many plant seconds (default 600: the "
+        "hour's soak is for bench/soak.py or hilrig run)",
+    )
+    parser.addoption(
         "--scenario-time",
         choices=("ci", "virtual", "real"),
         default="ci",
         help="ci: all in virtual time plus a real-time subset (default); or all in one mode",
     )
+
+
+# Longer scenarios (the hour's soak, soak/stream_1h.yaml) are not run by the suite:
+# they are deselected (pytest counts them so) unless --scenario-max-s says otherwise.
+MAX_SUITE_DURATION_S = 600.0
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    limit = float(config.getoption("--scenario-max-s"))
+    long = [i for i in items if isinstance(i, ScenarioItem) and i.plan.scenario.duration_s > limit]
+    if long:
+        config.hook.pytest_deselected(items=long)
+        items[:] = [i for i in items if i not in long]
 
 
 def pytest_collect_file(parent: pytest.Collector, file_path: Path) -> pytest.Collector | None:

@@ -19,6 +19,7 @@ from rig.evaluate.facts import RunFacts, run_facts
 from rig.evaluate.judges import judge, rig_judgements, set_up_failed
 from rig.evaluate.loaded import RunData, load_run
 from rig.evaluate.measurements import Judgement
+from rig.evaluate.stream import is_stream_run, stream_run
 
 METRICS_FILE = "metrics.json"
 # 1: judgements as typed measurements (name, unit, value, limits, passed), facts apart.
@@ -79,7 +80,12 @@ def evaluate_data(data: RunData) -> Evaluation:
 
 def evaluate(out: Path) -> Evaluation:
     """Judge the run in ``out``. Raises RunNotStartedError (a FileNotFoundError) for a
-    run that never reached plant time 0."""
+    run that never reached plant time 0. A stream run is read in chunks, in bounded
+    memory (rig.evaluate.stream)."""
+    if is_stream_run(out):
+        data, facts = stream_run(out)
+        judgements = rig_judgements(facts) + [judge(e, facts) for e in data.plan.scenario.expect]
+        return Evaluation(scenario=data.plan.name, facts=facts, judgements=judgements, data=data)
     return evaluate_data(load_run(out))
 
 

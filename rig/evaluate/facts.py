@@ -122,6 +122,8 @@ class RunFacts:
     platforms: dict[float, PlatformFacts] = field(default_factory=dict)
     # Table IV's reading errors, by object
     accuracy: dict[int, analysis.ReadingErrors] = field(default_factory=dict)
+    # a stream run's birds and windows (rig.evaluate.stream.StreamFacts; None: no stream)
+    stream: Any = None
 
     @property
     def cycle_times_s(self) -> list[float]:
@@ -183,6 +185,7 @@ class RunFacts:
                 }
                 for k, a in self.accuracy.items()
             },
+            **({} if self.stream is None else {"stream": self.stream.to_json()}),
         }
 
 
@@ -326,6 +329,8 @@ def trigger_errors(data: RunData, triggers: list[float]) -> list[float | None]:
             m.interpolate(t, data.trace[f"obj{k}_front_m"], at_s)
             for k in range(1, data.plan.n_objects + 1)
             if not bool(data.trace[f"obj{k}_on_c2"][idx])
+            # a free slot (a stream's, docs/plant.md "Slots") holds nothing
+            and (f"obj{k}_in_use" not in data.trace or bool(data.trace[f"obj{k}_in_use"][idx]))
         ]
         errors.append(max(fronts) - target_m if fronts else None)
     return errors

@@ -16,6 +16,7 @@ import numpy as np
 from rig.evaluate import metrics as m
 from rig.evaluate.facts import RunFacts
 from rig.evaluate.measurements import Judgement, Measurement, count
+from rig.evaluate.stream import stream_judge
 from rig.plan.scenario import (
     AllPresented,
     CycleTime,
@@ -398,6 +399,7 @@ JUDGES: dict[str, Callable[[Any, RunFacts], Judgement]] = {
     "profile_error": profile_error,
     "platform_identified": platform_identified,
     "sensor_accuracy": sensor_accuracy,
+    "stream": stream_judge,
 }
 
 

@@ -11,8 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-# Units are SI or counts: "s", "m", "m/s", "m/s2", "kg", "N s/m", "1" (a count or a ratio).
+# Units are SI or counts: "s", "m", "m/s", "m/s2", "kg", "N s/m", "1" (a count or a ratio),
+# and the rates of a stream: "1/min" (birds a minute), "1/h" (false alarms an hour).
 COUNT = "1"
+PER_MIN = "1/min"
+PER_H = "1/h"
 
 
 @dataclass(frozen=True, kw_only=True)

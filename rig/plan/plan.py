@@ -26,7 +26,7 @@ from common.signals import BY_NAME
 from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, load_config
 from emulators.bl20.station import DEFAULT_STATION_PATH, AiSlotSpec, StationSpec, load_station
 from emulators.canbus.drive_roster import RIG_DRIVES
-from fmu.variables import SHAPES, SURFACES, expand
+from fmu.variables import MAX_OBJECTS, SHAPES, SURFACES, expand
 from rig.faults.kinds import Fault
 from rig.plan.scenario import (
     ArraySpec,
@@ -37,6 +37,7 @@ from rig.plan.scenario import (
     deep_merge,
     load_scenario_sources,
 )
+from rig.plan.stream import ResolvedStream, resolve_stream
 from rig.plan.yaml_source import Loc, YamlValidationError, dotted, error_path, line_of
 
 PLAN_FILE = "plan.json"
@@ -78,6 +79,8 @@ class RunPlan:
     truth_columns: tuple[str, ...]
     cycle_target_s: float
     alarm_hold_s: float
+    # the scenario's stream with its numbers resolved (None: its objects only)
+    stream: ResolvedStream | None = None
 
     @property
     def name(self) -> str:
@@ -107,7 +110,9 @@ class RunPlan:
 
     @property
     def n_objects(self) -> int:
-        return len(self.scenario.plant.objects)
+        """The plant slots the run uses: every one with a stream (docs/plant.md
+        "Slots"), else one per listed object."""
+        return MAX_OBJECTS if self.scenario.plant.stream else len(self.scenario.plant.objects)
 
     def to_json(self) -> dict[str, Any]:
         """What ``plan.json`` holds: the inputs of the plan; :meth:`from_json` compiles
@@ -295,6 +300,15 @@ def compile_plan(
         )
     station = load_station(station_path)
     params: dict[str, Value] = {**geometry_parameters(controller), **plant_parameters(scenario)}
+    stream = None
+    if scenario.plant.stream is not None:
+        params = {"c2_end_m": stream_c2_end_m(params), **params}
+        stream = resolve_stream(
+            scenario.plant.stream,
+            seed=scenario.seed,
+            config=controller,
+            first_array_m=min(float(params["lah1_x_m"]), float(params["lav_x_m"])),
+        )
     geometry = Geometry(
         lah1_x_m=float(params["lah1_x_m"]),
         lah2_x_m=float(params["lah2_x_m"]),
@@ -316,10 +330,26 @@ def compile_plan(
         plant_parameters=params,
         geometry=geometry,
         walks=tuple((at_s, dict(values)) for at_s, values in walk_schedule(scenario)),
-        truth_columns=tuple(truth_columns(len(scenario.plant.objects))),
+        truth_columns=tuple(
+            truth_columns(MAX_OBJECTS if stream is not None else len(scenario.plant.objects))
+        ),
         cycle_target_s=cycle if cycle is not None else controller.singulation.cycle_s,
         alarm_hold_s=hold if hold is not None else DEFAULT_ALARM_HOLD_S,
+        stream=stream,
     )
+
+
+# With a stream, C2 ends this far past LAH2's last beam: a bird's slot is free once its
+# rear has passed it (docs/plant.md "Slots")
+C2_END_PAST_LAH2_M = 0.1
+
+
+def stream_c2_end_m(params: Mapping[str, Value]) -> float:
+    """Where C2's modelled length ends in a stream run: past LAH2's last beam."""
+    lah2_end_m = float(params["lah2_x_m"]) + (int(params["lah2_beams"]) - 1) * float(
+        params["lah2_pitch_m"]
+    )
+    return round(lah2_end_m + C2_END_PAST_LAH2_M, 6)
 
 
 def geometry_parameters(config: ControllerConfig) -> dict[str, Value]:

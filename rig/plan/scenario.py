@@ -17,6 +17,7 @@ from pydantic import Field, model_validator
 
 from fmu.variables import MAX_OBJECTS
 from rig.faults.kinds import Fault, NonNegative, Positive, PositiveS, StrictModel
+from rig.plan.stream import StreamSpec
 from rig.plan.yaml_source import Loc, YamlValidationError, load_yaml, validate
 
 # ---------------------------------------------------------------- plant set-up
@@ -83,6 +84,8 @@ class PlantSpec(StrictModel):
     c1_end_m: float | None = None
     c2_entry_m: float | None = None
     objects: tuple[ObjectSpec, ...] = Field(default=(), max_length=MAX_OBJECTS)
+    # a stream of birds besides (after) the objects, through the plant's slots
+    stream: StreamSpec | None = None
     # raw FMU parameters (docs/plant.md), applied last: for what the fields above lack
     parameters: dict[str, float | int | bool] = Field(default_factory=dict)
 
@@ -90,6 +93,8 @@ class PlantSpec(StrictModel):
     def _first_object_placed(self) -> Self:
         if self.objects and self.objects[0].x0_m is None:
             raise ValueError("the first object needs x0_m: there is nothing before it")
+        if self.stream is not None and self.surface != "c1":
+            raise ValueError("a stream rides conveyor C1: surface must be c1")
         return self
 
 
@@ -209,6 +214,24 @@ class SensorAccuracy(_Expect):
     acceleration_std_max_m_s2: Positive | None = None
 
 
+class StreamExpect(_Expect):
+    """A stream run (``plant.stream``) per bird and per minute: at least
+    ``presented_min`` birds presented, at most ``lost_max`` lost (every bird is
+    presented, still on C1 at the end, or lost with its reason); in every full minute
+    at least ``presented_per_min_min`` presented and the p95 of the cycle-time and
+    trigger errors within their limits; at most ``missed_slips_max`` true slips without
+    an alarm and ``false_alarms_per_h_max`` false alarms an hour over the run."""
+
+    kind: Literal["stream"]
+    presented_min: int = Field(ge=1)
+    lost_max: int = Field(default=0, ge=0)
+    presented_per_min_min: Positive | None = None
+    cycle_error_p95_max_s: PositiveS | None = None
+    trigger_error_p95_max_m: Positive | None = None
+    missed_slips_max: int | None = Field(default=None, ge=0)
+    false_alarms_per_h_max: NonNegative | None = None
+
+
 class RealTime(_Expect):
     kind: Literal["real_time"]
     max_plant_lag_s: PositiveS = 0.005
@@ -227,7 +250,8 @@ Expectation = Annotated[
     | RealTime
     | ProfileError
     | PlatformIdentified
-    | SensorAccuracy,
+    | SensorAccuracy
+    | StreamExpect,
     Field(discriminator="kind"),
 ]
 
@@ -278,6 +302,9 @@ class Scenario(StrictModel):
                     f"faults[{index}] at_s = {fault.at_s} is not before duration_s = "
                     f"{self.duration_s}"
                 )
+        for index, e in enumerate(self.expect):
+            if isinstance(e, StreamExpect) and self.plant.stream is None:
+                raise ValueError(f"expect[{index}] kind stream needs plant.stream")
         return self
 
 

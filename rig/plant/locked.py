@@ -15,31 +15,31 @@ import asyncio
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from common.clock import Clock
 from common.errors import RigError
 from rig.plant.fmi import Plant, Value
+from rig.plant.histogram import DurationHistogram
 
 Row = dict[str, Value]
 
 
 @dataclass
 class RealTimeHealth:
-    """What the rig can say about keeping real time, in seconds."""
+    """What the rig can say about keeping real time, in seconds. The plant's lag is
+    kept as a histogram (a fixed size however long the run): its percentiles are the
+    upper edges of their bins, within 1.8 % above the true value (rig.plant.histogram)."""
 
     ticks: int = 0
     overruns: int = 0  # ticks that started more than one period late
-    lag_samples_s: list[float] = field(default_factory=list)
+    lag: DurationHistogram = field(default_factory=DurationHistogram)
 
     def summary(self) -> dict[str, float | int]:
-        lag = np.asarray(self.lag_samples_s) if self.lag_samples_s else np.zeros(1)
         return {
             "ticks": self.ticks,
             "ticker_overruns": self.overruns,
-            "plant_lag_p50_s": float(np.percentile(lag, 50)),
-            "plant_lag_p99_s": float(np.percentile(lag, 99)),
-            "plant_lag_max_s": float(lag.max()),
+            "plant_lag_p50_s": self.lag.percentile_s(50),
+            "plant_lag_p99_s": self.lag.percentile_s(99),
+            "plant_lag_max_s": self.lag.max_s,
         }
 
 
@@ -114,7 +114,7 @@ class LockedPlant:
         self.record_now()
         self.health.ticks += 1
         # what stepping and recording cost shows as the clock running ahead of the plant
-        self.health.lag_samples_s.append(max(0.0, self.rig_time_s() - self.plant.time_s))
+        self.health.lag.add(max(0.0, self.rig_time_s() - self.plant.time_s))
 
     def record_now(self) -> None:
         """Advance to now and record a row: the ticker's, and also one at each interface

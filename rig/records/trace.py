@@ -131,11 +131,39 @@ class TraceRecorder:
         assert self._sink is not None
         self._sink.close()
         self._writer = None
-        table = read_stream(self.stream_path)
         partial = self.parquet_path.with_suffix(".parquet.partial")
-        pq.write_table(table, partial)
+        stream_to_parquet(self.stream_path, partial)
         partial.replace(self.parquet_path)
+        # the stream was the crash-safe copy while running: the Parquet file holds it all
+        self.stream_path.unlink(missing_ok=True)
         return self.parquet_path
+
+
+# Rows per Parquet row group when a stream is converted: the evaluation reads a trace a
+# row group at a time, so this bounds what it holds of the trace at once.
+ROW_GROUP_ROWS = 65_536
+
+
+def stream_to_parquet(stream: Path, parquet: Path) -> None:
+    """Copy an IPC stream's complete batches into a Parquet file, a row group at a
+    time: what this holds does not grow with the run's length."""
+    with pa.OSFile(str(stream), "rb") as source:
+        reader = ipc.open_stream(source)
+        with pq.ParquetWriter(str(parquet), reader.schema) as writer:
+            pending: list[pa.RecordBatch] = []
+            rows = 0
+            while True:
+                try:
+                    batch = reader.read_next_batch()
+                except StopIteration:
+                    break
+                pending.append(batch)
+                rows += batch.num_rows
+                if rows >= ROW_GROUP_ROWS:
+                    writer.write_table(pa.Table.from_batches(pending, schema=reader.schema))
+                    pending, rows = [], 0
+            if pending:
+                writer.write_table(pa.Table.from_batches(pending, schema=reader.schema))
 
 
 def read_stream(path: Path) -> pa.Table:

@@ -20,8 +20,10 @@ from rig.evaluate.evaluate import Evaluation
 from rig.evaluate.facts import RunFacts, output_bit
 from rig.evaluate.loaded import RunData
 from rig.evaluate.measurements import Judgement
+from rig.evaluate.stream import StreamFacts
 from rig.records.schema import RunInfo
 from rig.report import text
+from rig.report.stream_plots import plot_stream
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -66,6 +68,8 @@ def plot_run(data: RunData, facts: RunFacts, folder: Path) -> list[Path]:
         ax.set_ylabel("front - E_D (mm)")
         ax.set_title("trigger error (truth at the trigger frame)")
         paths.append(_save(plt, fig, folder / "plot_trigger_error.png"))
+    if isinstance(facts.stream, StreamFacts):
+        paths.append(plot_stream(plt, facts.stream, folder / "plot_stream.png"))
     return paths
 
 

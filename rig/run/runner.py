@@ -60,6 +60,7 @@ from rig.records.canopen import controlword_cob_ids
 from rig.records.provenance import Provenance, provenance
 from rig.records.schema import CONTROLLER_CONNECTION, STOP_REQUESTED, RunInfo
 from rig.records.trace import ORIGIN_KEY, PROVENANCE_KEY, TraceRecorder
+from rig.run.feed import StreamFeed
 from rig.run.host_load import BusyProcesses
 from rig.run.peers import peer_belongs_to
 from rig.run.progress import Progress
@@ -562,6 +563,11 @@ class _Run:
         self.taps.event("origin", plant_time_s=0.0)
         self._next_flush_s = 0.0
         self._walks = list(self.plan.walks)
+        self._feed = (
+            StreamFeed(self.plan, out=self.out, origin_clock_s=origin_clock_s)
+            if self.plan.stream is not None
+            else None
+        )
         self.locked.on_row = self._on_row
         stop = asyncio.Event()
         ticker = asyncio.create_task(
@@ -591,6 +597,8 @@ class _Run:
                 # the truth covers the run: rows at the controller's shutdown (whose
                 # instant follows a signal) would make two equal runs' tables differ
                 self.locked.on_row = None
+                if self._feed is not None:
+                    self._feed.close()
         show.end()
         wall_s = time.monotonic() - started_wall_s
         self.info.wall_s = wall_s
@@ -618,6 +626,8 @@ class _Run:
         while self._walks and self._walks[0][0] <= plant_time_s:
             self.plant.set(self._walks.pop(0)[1], allow={"input"})
             self._port.forget_inputs()
+        if self._feed is not None:
+            self._feed.on_row(row, self.plant)  # a stream's next birds into free slots
 
     async def _stop_controller(self) -> None:
         """SIGTERM the controller we started (by its PID), then SIGKILL if it lingers."""

@@ -69,13 +69,16 @@ def test_a_slot_is_reused_once_its_object_left_the_end_of_c2(
     left_s = _present_and_depart(plant)
     gone = plant.get(["obj1_rear_m", "obj1_on_c2", "obj1_speed_m_s", "obj1_placed"])
     assert gone["obj1_rear_m"] >= 2.6
-    assert gone["obj1_on_c2"] is True and gone["obj1_speed_m_s"] == 0.0
+    assert gone["obj1_on_c2"] is True
+    assert gone["obj1_speed_m_s"] == 0.0
     assert gone["obj1_placed"] == 0
     # the free slot takes the next object at the given place, with its own figures
     plant.set({**NEXT, "obj1_place": 1})
     plant.step(0.002)
     v = plant.get([*OUT, "obj1_rear_m", "obj1_speed_m_s"])
-    assert v["obj1_in_use"] is True and v["obj1_on_c2"] is False and v["obj1_placed"] == 1
+    assert v["obj1_in_use"] is True
+    assert v["obj1_on_c2"] is False
+    assert v["obj1_placed"] == 1
     assert v["obj1_front_m"] == pytest.approx(0.8 + 0.5 * 0.002, abs=1e-6)
     assert v["obj1_front_m"] - v["obj1_rear_m"] == pytest.approx(0.3)
     assert v["obj1_speed_m_s"] == pytest.approx(0.5, abs=1e-3)
@@ -84,7 +87,8 @@ def test_a_slot_is_reused_once_its_object_left_the_end_of_c2(
     for _ in range(400):
         plant.step(0.002)
         seen = seen or plant.get(["lah1_leading_beam"])["lah1_leading_beam"] > 0
-    assert seen and left_s > 0
+    assert seen
+    assert left_s > 0
 
 
 @pytest.mark.parametrize(
@@ -139,7 +143,7 @@ def test_a_placement_overlapping_an_object_on_c1_is_refused(
     plant = open_plant(parameters=ONE_BIRD)
     values = {k.replace("obj1", "obj2"): v for k, v in NEXT.items()}
     plant.set({**values, "obj2_next_x0_m": 0.95, "obj2_place": 1})
-    with pytest.raises(PlantError, match="obj2_next_x0_m = 0.95 .*overlaps object 1"):
+    with pytest.raises(PlantError, match=r"obj2_next_x0_m = 0\.95 .*overlaps object 1"):
         plant.step(0.002)
 
 
@@ -166,5 +170,6 @@ def test_without_an_end_of_c2_nothing_leaves(open_plant: Callable[..., Plant]) -
         if v["obj1_held"]:
             plant.set({"singulator_speed_cmd_rad_s": 15.7079633})
     v = plant.get(OUT)
-    assert v["obj1_on_c2"] is True and v["obj1_in_use"] is True
+    assert v["obj1_on_c2"] is True
+    assert v["obj1_in_use"] is True
     assert float(v["obj1_front_m"]) > 4.0
