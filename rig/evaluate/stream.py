@@ -269,19 +269,41 @@ def _trace_columns(out: Path) -> list[str]:
             return []
 
 
-def trace_tail(out: Path, *, seconds: float = TAIL_S) -> dict[str, np.ndarray]:
-    """The last ``seconds`` of every trace column (for the report's plot)."""
-    columns = _trace_columns(out)
+def _tail_columns(out: Path, n_slots: int) -> list[str]:
+    """What the report's motion plot draws of the trace (rig.report.pages)."""
+    wanted = ["plant_time_s", "c1_speed_m_s"] + [
+        f"obj{k}_{f}" for k in range(1, n_slots + 1) for f in ("speed_m_s", "slipping", "front_m")
+    ]
+    present = set(_trace_columns(out))
+    return [c for c in wanted if c in present]
+
+
+def trace_tail(out: Path, *, n_slots: int, seconds: float = TAIL_S) -> dict[str, np.ndarray]:
+    """The last ``seconds`` of the trace the report draws: from trace.parquet, its last
+    row groups only; from a cut-short run's stream, chunk by chunk."""
+    columns = _tail_columns(out, n_slots)
     kept: deque[dict[str, np.ndarray]] = deque()
-    for chunk in trace_chunks(out, columns):
-        kept.append(chunk)
-        # keep the chunks that reach back ``seconds`` from the latest row
-        while len(kept) > 1 and kept[1]["plant_time_s"][0] <= chunk["plant_time_s"][-1] - seconds:
-            kept.popleft()
+    parquet = out / "trace.parquet"
+    if parquet.is_file():
+        pf = pq.ParquetFile(parquet)
+        for group in reversed(range(pf.num_row_groups)):
+            table = pf.read_row_group(group, columns=columns)
+            kept.appendleft(_table_dict(table, columns))
+            t = kept[-1]["plant_time_s"]
+            if len(t) and kept[0]["plant_time_s"][0] <= t[-1] - seconds:
+                break
+    else:
+        for chunk in trace_chunks(out, columns):
+            kept.append(chunk)
+            latest_s = chunk["plant_time_s"][-1]
+            while len(kept) > 1 and kept[1]["plant_time_s"][0] <= latest_s - seconds:
+                kept.popleft()
     if not kept:
         return {c: np.zeros(0) for c in columns}
     joined = {c: np.concatenate([k[c] for k in kept]) for c in columns}
     t = joined["plant_time_s"]
+    if not len(t):
+        return joined
     keep = t >= t[-1] - seconds
     return {c: v[keep] for c, v in joined.items()}
 
@@ -511,7 +533,7 @@ def stream_run(out: Path) -> tuple[RunData, RunFacts]:
         plan=plan,
         info=info,
         records=_light_records(out, plan),
-        trace=trace_tail(out),
+        trace=trace_tail(out, n_slots=plan.n_objects),
         complete=complete,
     )
     triggers = trigger_instants(data)

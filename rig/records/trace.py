@@ -139,9 +139,10 @@ class TraceRecorder:
         return self.parquet_path
 
 
-# Rows per Parquet row group when a stream is converted: the evaluation reads a trace a
-# row group at a time, so this bounds what it holds of the trace at once.
-ROW_GROUP_ROWS = 65_536
+# Rows per Parquet row group when a stream is converted (about 30 s of a run): the
+# conversion holds one group at a time and a reader decodes one at a time, so this
+# bounds what either holds of the trace, however long the run.
+ROW_GROUP_ROWS = 16_384
 
 
 def stream_to_parquet(stream: Path, parquet: Path) -> None:

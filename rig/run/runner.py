@@ -45,6 +45,7 @@ from controller.config import ClockConfig, ClockKind, ControllerConfig, with_end
 from emulators.bl20.gateway import Bl20Gateway
 from emulators.bl20.modbus_server import Bl20ModbusServer
 from emulators.canbus.asc_recorder import CanRecorder
+from emulators.canbus.blf_recorder import BlfRecorder
 from emulators.canbus.cia402_drive import Cia402Drive, build_rig_drives
 from emulators.canbus.cia402_state_machine import State402
 from emulators.canbus.drive_host import DriveHost
@@ -87,7 +88,7 @@ TICK_S = 0.002
 FLUSH_EVERY_S = 0.05
 ANALOG = tuple(s.fmu_variable for s in SIGNALS)
 DEFAULT_CAN_BITRATE = 500_000  # the wire model's rate when neither scenario nor config sets one
-STALE_FILES = ("trace.parquet", "trace.arrows", "metrics.json", "report.html")
+STALE_FILES = ("trace.parquet", "trace.arrows", "metrics.json", "report.html", "can.blf")
 
 
 class RunError(RigError):
@@ -323,13 +324,19 @@ class _Run:
             self.out, flush_rows=250, metadata={PROVENANCE_KEY: self.provenance.to_json()}
         )
         stack.callback(trace.close)
-        can_asc = CanRecorder(
-            path=self.out / "can.asc",
-            epoch_offset_s=self.epoch_offset_s,
-            notes=(
-                f"conveyor-hil run of {self.plan.name}; hub clock = the rig clock",
-                ASC_STAMPS[self.plan.time],
-            ),
+        can_asc: CanRecorder | BlfRecorder = (
+            CanRecorder(
+                path=self.out / "can.asc",
+                epoch_offset_s=self.epoch_offset_s,
+                notes=(
+                    f"conveyor-hil run of {self.plan.name}; hub clock = the rig clock",
+                    ASC_STAMPS[self.plan.time],
+                ),
+            )
+            if self.plan.stream is None
+            else BlfRecorder(  # a stream may last an hour: BLF
+                path=self.out / "can.blf", epoch_offset_s=self.epoch_offset_s
+            )
         )
         stack.callback(can_asc.close)
         self._can_asc = can_asc
