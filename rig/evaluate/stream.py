@@ -577,6 +577,25 @@ def stream_run(out: Path) -> tuple[RunData, RunFacts]:
     return data, facts
 
 
+def _reused_before(
+    found: _Pass, *, known: set[tuple[int, int]], presented: set[tuple[int, int]]
+) -> dict[tuple[int, int], str]:
+    """The birds (slot, occupant) whose slot took the next object too early, and why."""
+    out: dict[tuple[int, int], str] = {}
+    for at_s, slot, occupant, was_on_c2, was_free in found.reuses:
+        previous = (slot, occupant - 1)
+        if previous in known and previous not in presented:
+            out[previous] = (
+                f"its slot {slot} took the next object at {at_s:.3f} s before it was presented"
+            )
+        elif previous in known and not was_free:
+            out[previous] = (
+                f"its slot {slot} was reused at {at_s:.3f} s while it was still in the plant "
+                f"({'on C2' if was_on_c2 else 'on C1'})"
+            )
+    return out
+
+
 def stream_facts(
     birds: list[BirdPlaced],
     *,
@@ -593,18 +612,7 @@ def stream_facts(
     for key, error in zip(found.trigger_birds, found.trigger_errors, strict=True):
         if key is not None:
             trigger_of[key] = error  # the last trigger while it was front-most
-    reused_before: dict[tuple[int, int], str] = {}
-    for at_s, slot, occupant, was_on_c2, was_free in found.reuses:
-        previous = (slot, occupant - 1)
-        if previous in by_slot and previous not in presented:
-            reused_before[previous] = (
-                f"its slot {slot} took the next object at {at_s:.3f} s before it was presented"
-            )
-        elif previous in by_slot and not was_free:
-            reused_before[previous] = (
-                f"its slot {slot} was reused at {at_s:.3f} s while it was still in the plant "
-                f"({'on C2' if was_on_c2 else 'on C1'})"
-            )
+    reused_before = _reused_before(found, known=set(by_slot), presented=set(presented))
     departed = {(slot, occ) for _, slot, occ in found.departures}
     fates: list[BirdFate] = []
     for b in birds:
@@ -724,13 +732,8 @@ def stream_judge(e: StreamExpect, facts: RunFacts) -> Judgement:
             why=e.why,
             note="not a stream run: no birds to account for",
         )
-    windows = [w for w in sf.windows if w.full] or list(sf.windows)
-    per_min = tuple(w.per_min(w.presented) for w in windows)
-    cycle_p95 = tuple(w.cycle_error_p95_s for w in windows)
-    trigger_p95 = tuple(w.trigger_error_p95_m for w in windows)
     lost = sf.lost
-    missed = [ev for ev in facts.slip_events if ev.alarm_at_s is None]
-    measurements = [
+    measurements = (
         count("birds", len(sf.birds), low=1),
         count("presented", sf.count(PRESENTED), low=e.presented_min),
         count("on_c1_at_end", sf.count(ON_C1)),
@@ -741,6 +744,22 @@ def stream_judge(e: StreamExpect, facts: RunFacts) -> Judgement:
             high=e.lost_max,
             values=tuple(float(b.bird) for b in lost),
         ),
+        *_per_minute(e, sf),
+        *_alarms(e, sf, facts),
+    )
+    notes = [f"bird {b.bird} lost: {b.reason}" for b in lost[:5]]
+    if len(lost) > 5:
+        notes.append(f"... and {len(lost) - 5} more")
+    return Judgement(kind=e.kind, measurements=measurements, why=e.why, note="; ".join(notes))
+
+
+def _per_minute(e: StreamExpect, sf: StreamFacts) -> tuple[Measurement, ...]:
+    """The per-minute limits, over the full minutes (or the one shorter window)."""
+    windows = [w for w in sf.windows if w.full] or list(sf.windows)
+    per_min = tuple(w.per_min(w.presented) for w in windows)
+    cycle_p95 = tuple(w.cycle_error_p95_s for w in windows)
+    trigger_p95 = tuple(w.trigger_error_p95_m for w in windows)
+    return (
         Measurement(
             name="presented_per_min_least",
             unit=PER_MIN,
@@ -762,6 +781,13 @@ def stream_judge(e: StreamExpect, facts: RunFacts) -> Judgement:
             high=e.trigger_error_p95_max_m,
             values=trigger_p95,
         ),
+    )
+
+
+def _alarms(e: StreamExpect, sf: StreamFacts, facts: RunFacts) -> tuple[Measurement, ...]:
+    """True slips and their alarms, false alarms (those on walkers reported apart)."""
+    missed = [ev for ev in facts.slip_events if ev.alarm_at_s is None]
+    return (
         Measurement(
             name="slips",
             unit=COUNT,
@@ -789,12 +815,6 @@ def stream_judge(e: StreamExpect, facts: RunFacts) -> Judgement:
             value=sf.per_h(sf.false_alarms_on_walkers),
             values=(float(sf.false_alarms_on_walkers),),
         ),
-    ]
-    notes = [f"bird {b.bird} lost: {b.reason}" for b in lost[:5]]
-    if len(lost) > 5:
-        notes.append(f"... and {len(lost) - 5} more")
-    return Judgement(
-        kind=e.kind, measurements=tuple(measurements), why=e.why, note="; ".join(notes)
     )
 
 
