@@ -17,7 +17,9 @@ nobody parses these files with string keys of their own.
 
 from __future__ import annotations
 
+import gzip
 import json
+import shutil
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -250,16 +252,41 @@ class RecordWriter:
 # ---------------------------------------------------------------- reading
 
 
+def gzip_file(path: Path) -> Path | None:
+    """Compress ``path`` to ``path.gz`` (gzip, as ``gzip`` the program does) and remove
+    it: a long run's bus record shrinks about tenfold, and ``zcat``, ``jq`` or pandas
+    read it as they are. The readers here read either. None when there is no file."""
+    if not path.is_file():
+        return None
+    target = path.with_name(path.name + ".gz")
+    partial = path.with_name(path.name + ".gz.partial")
+    with path.open("rb") as source, gzip.open(partial, "wb", compresslevel=6) as sink:
+        shutil.copyfileobj(source, sink, length=1 << 20)
+    partial.replace(target)
+    path.unlink()
+    return target
+
+
 def read_json_lines(path: Path) -> Iterator[dict[str, Any]]:
-    """The complete lines of a JSON-lines file; a last line cut by a crash ends it."""
+    """The complete lines of a JSON-lines file (or of its gzip copy, ``path.gz``); a
+    last line cut by a crash ends it."""
+    packed = path.with_name(path.name + ".gz")
+    if not path.is_file() and packed.is_file():
+        with gzip.open(packed, "rt", encoding="utf-8") as f:
+            yield from _json_lines(f)
+        return
     if not path.is_file():
         return
     with path.open(encoding="utf-8") as f:
-        for line in f:
-            try:
-                yield json.loads(line)
-            except json.JSONDecodeError:
-                return
+        yield from _json_lines(f)
+
+
+def _json_lines(f: IO[str]) -> Iterator[dict[str, Any]]:
+    for line in f:
+        try:
+            yield json.loads(line)
+        except json.JSONDecodeError:
+            return
 
 
 # The rig's events that the evaluation reads (events.jsonl).

@@ -59,7 +59,13 @@ from rig.plant.locked import LockedPlant
 from rig.plant.simulate import ensure_fmu
 from rig.records.canopen import controlword_cob_ids
 from rig.records.provenance import Provenance, provenance
-from rig.records.schema import CONTROLLER_CONNECTION, STOP_REQUESTED, RunInfo
+from rig.records.schema import (
+    CAN_FILE,
+    CONTROLLER_CONNECTION,
+    STOP_REQUESTED,
+    RunInfo,
+    gzip_file,
+)
 from rig.records.trace import ORIGIN_KEY, PROVENANCE_KEY, TraceRecorder
 from rig.run.feed import StreamFeed
 from rig.run.host_load import BusyProcesses
@@ -88,7 +94,14 @@ TICK_S = 0.002
 FLUSH_EVERY_S = 0.05
 ANALOG = tuple(s.fmu_variable for s in SIGNALS)
 DEFAULT_CAN_BITRATE = 500_000  # the wire model's rate when neither scenario nor config sets one
-STALE_FILES = ("trace.parquet", "trace.arrows", "metrics.json", "report.html", "can.blf")
+STALE_FILES = (
+    "trace.parquet",
+    "trace.arrows",
+    "metrics.json",
+    "report.html",
+    "can.blf",
+    "can.jsonl.gz",
+)
 
 
 class RunError(RigError):
@@ -319,6 +332,10 @@ class _Run:
         fmu_path: Path,
         command: Callable[[Path], list[str]],
     ) -> None:
+        if self.plan.stream is not None:
+            # after the taps have closed it (the stack runs this later): an hour of a
+            # stream's bus record is gzipped, ten times smaller (docs/scenarios.md)
+            stack.callback(gzip_file, self.out / CAN_FILE)
         stack.callback(self.taps.close)
         trace = TraceRecorder(
             self.out, flush_rows=250, metadata={PROVENANCE_KEY: self.provenance.to_json()}

@@ -349,6 +349,14 @@ def test_the_chunked_evaluation_finds_what_the_whole_trace_does(
     assert chunked.presentations_at_s == whole.presentations_at_s
     assert chunked.trigger_errors_m == whole.trigger_errors_m
     assert chunked.stream.to_json() == whole.stream.to_json()
+    # a gzipped bus record (as a stream run leaves it) reads the same
+    from rig.records.schema import gzip_file
+
+    packed = gzip_file(folder / "can.jsonl")
+    assert packed is not None
+    assert packed.name == "can.jsonl.gz"
+    assert not (folder / "can.jsonl").exists()
+    assert evaluate(folder).facts.triggers_at_s == whole.triggers_at_s
     # and the ordinary evaluation of the same files agrees
     from rig.evaluate.evaluate import evaluate_data
     from rig.evaluate.loaded import load_run
