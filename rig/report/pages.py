@@ -63,7 +63,10 @@ def plot_run(data: RunData, facts: RunFacts, folder: Path) -> list[Path]:
     errors = [float("nan") if e is None else e for e in facts.trigger_errors_m]
     if errors:
         fig, ax = plt.subplots(figsize=(6, 3))
-        ax.bar(range(1, len(errors) + 1), np.asarray(errors) * 1e3)
+        if len(errors) <= 200:
+            ax.bar(range(1, len(errors) + 1), np.asarray(errors) * 1e3)
+        else:  # a stream's thousands: points, not bars (one artist, not one each)
+            ax.plot(range(1, len(errors) + 1), np.asarray(errors) * 1e3, ".", markersize=2)
         ax.set_xlabel("trigger")
         ax.set_ylabel("front - E_D (mm)")
         ax.set_title("trigger error (truth at the trigger frame)")
