@@ -228,8 +228,15 @@ def trace_chunks(out: Path, columns: list[str]) -> Iterator[dict[str, np.ndarray
     trace.parquet, or from the stream a cut-short run left (trace.arrows)."""
     parquet = out / "trace.parquet"
     if parquet.is_file():
-        for batch in pq.ParquetFile(parquet).iter_batches(batch_size=CHUNK_ROWS, columns=columns):
-            yield {c: batch.column(c).to_numpy(zero_copy_only=False) for c in columns}
+        # a row group at a time (the rig writes them CHUNK_ROWS long), each let go before
+        # the next is read: iter_batches read ahead and held more the longer the file
+        pf = pq.ParquetFile(parquet, pre_buffer=False)
+        for group in range(pf.num_row_groups):
+            whole = _table_dict(pf.read_row_group(group, columns=columns), columns)
+            pa.default_memory_pool().release_unused()
+            rows = len(whole[columns[0]]) if columns else 0
+            for start in range(0, rows, CHUNK_ROWS):
+                yield {c: v[start : start + CHUNK_ROWS] for c, v in whole.items()}
         return
     pending: list[pa.RecordBatch] = []
     rows = 0
@@ -255,7 +262,8 @@ def trace_chunks(out: Path, columns: list[str]) -> Iterator[dict[str, np.ndarray
 
 
 def _table_dict(table: pa.Table, columns: list[str]) -> dict[str, np.ndarray]:
-    return {c: table.column(c).to_numpy() for c in columns}
+    """The columns as numpy arrays of their own (not views into Arrow's buffers)."""
+    return {c: np.array(table.column(c).to_numpy()) for c in columns}
 
 
 def _trace_columns(out: Path) -> list[str]:
@@ -285,10 +293,10 @@ def trace_tail(out: Path, *, n_slots: int, seconds: float = TAIL_S) -> dict[str,
     kept: deque[dict[str, np.ndarray]] = deque()
     parquet = out / "trace.parquet"
     if parquet.is_file():
-        pf = pq.ParquetFile(parquet)
+        pf = pq.ParquetFile(parquet, pre_buffer=False)
         for group in reversed(range(pf.num_row_groups)):
-            table = pf.read_row_group(group, columns=columns)
-            kept.appendleft(_table_dict(table, columns))
+            kept.appendleft(_table_dict(pf.read_row_group(group, columns=columns), columns))
+            pa.default_memory_pool().release_unused()
             t = kept[-1]["plant_time_s"]
             if len(t) and kept[0]["plant_time_s"][0] <= t[-1] - seconds:
                 break

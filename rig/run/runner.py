@@ -341,20 +341,7 @@ class _Run:
             self.out, flush_rows=250, metadata={PROVENANCE_KEY: self.provenance.to_json()}
         )
         stack.callback(trace.close)
-        can_asc: CanRecorder | BlfRecorder = (
-            CanRecorder(
-                path=self.out / "can.asc",
-                epoch_offset_s=self.epoch_offset_s,
-                notes=(
-                    f"conveyor-hil run of {self.plan.name}; hub clock = the rig clock",
-                    ASC_STAMPS[self.plan.time],
-                ),
-            )
-            if self.plan.stream is None
-            else BlfRecorder(  # a stream may last an hour: BLF
-                path=self.out / "can.blf", epoch_offset_s=self.epoch_offset_s
-            )
-        )
+        can_asc = self._can_recorder()
         stack.callback(can_asc.close)
         self._can_asc = can_asc
         self.plant = Plant(
@@ -408,6 +395,19 @@ class _Run:
         self._trace = trace
         self._drives_host = drives_host
         await self._start_controller(stack, command)
+
+    def _can_recorder(self) -> CanRecorder | BlfRecorder:
+        """can.asc; for a stream, which may last an hour, can.blf (compressed)."""
+        if self.plan.stream is not None:
+            return BlfRecorder(path=self.out / "can.blf", epoch_offset_s=self.epoch_offset_s)
+        return CanRecorder(
+            path=self.out / "can.asc",
+            epoch_offset_s=self.epoch_offset_s,
+            notes=(
+                f"conveyor-hil run of {self.plan.name}; hub clock = the rig clock",
+                ASC_STAMPS[self.plan.time],
+            ),
+        )
 
     def _controller_pid(self) -> int | None:
         """The controller subprocess's PID once it is started (the host-load port's)."""

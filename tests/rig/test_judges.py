@@ -45,6 +45,7 @@ from rig.plan.scenario import (
     SensorAccuracy,
     SensorFault,
     SlipDetected,
+    StreamExpect,
     TriggerError,
 )
 from tests.rig import handmade
@@ -692,6 +693,8 @@ EXAMPLES: dict[str, Any] = {
         position_mean_max_m=0.0025,
         position_std_max_m=0.0015,
     ),
+    # a run without a stream has no birds: the judge fails it (tests/rig/test_stream.py)
+    "stream": StreamExpect(kind="stream", presented_min=1),
 }
 
 

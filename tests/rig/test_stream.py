@@ -283,7 +283,8 @@ def _stream_run(
     events = JsonLinesWriter(folder / "events.jsonl")
     events.write(handmade.CONTROLLER_IS_CONTROLLER.to_json())
     events.close()
-    pq.write_table(pa.table(cols), folder / "trace.parquet")
+    # row groups of 4,000 rows, as the rig writes them (of 16,384): chunks cross them
+    pq.write_table(pa.table(cols), folder / "trace.parquet", row_group_size=4000)
     return folder
 
 
