@@ -24,6 +24,7 @@ still on C1 at the end, or lost with the reason) and the figures of each minute
 
 from __future__ import annotations
 
+import ctypes
 import itertools
 import math
 from collections import deque
@@ -233,7 +234,7 @@ def trace_chunks(out: Path, columns: list[str]) -> Iterator[dict[str, np.ndarray
         pf = pq.ParquetFile(parquet, pre_buffer=False)
         for group in range(pf.num_row_groups):
             whole = _table_dict(pf.read_row_group(group, columns=columns), columns)
-            pa.default_memory_pool().release_unused()
+            _give_back_memory()
             rows = len(whole[columns[0]]) if columns else 0
             for start in range(0, rows, CHUNK_ROWS):
                 yield {c: v[start : start + CHUNK_ROWS] for c, v in whole.items()}
@@ -259,6 +260,28 @@ def trace_chunks(out: Path, columns: list[str]) -> Iterator[dict[str, np.ndarray
                 pending, rows = [], 0
     if pending:
         yield _table_dict(pa.Table.from_batches(pending), columns)
+
+
+def _give_back_memory() -> None:
+    """The seam where a long read gives memory back between row groups: Arrow's pool
+    releases what it caches, and glibc's malloc, whose mmap threshold rises once large
+    blocks have been freed, so that the chunks' arrays (128 KiB a column) then come from
+    a heap that only grows, is asked to trim it (malloc_trim; nothing where the C
+    library has none). Without it the evaluation of 20 plant minutes peaked 13 MiB
+    above that of 5."""
+    pa.default_memory_pool().release_unused()
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
+
+
+def _malloc_trim() -> Any:
+    try:
+        return ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+_MALLOC_TRIM = _malloc_trim()
 
 
 def _table_dict(table: pa.Table, columns: list[str]) -> dict[str, np.ndarray]:
@@ -296,7 +319,7 @@ def trace_tail(out: Path, *, n_slots: int, seconds: float = TAIL_S) -> dict[str,
         pf = pq.ParquetFile(parquet, pre_buffer=False)
         for group in reversed(range(pf.num_row_groups)):
             kept.appendleft(_table_dict(pf.read_row_group(group, columns=columns), columns))
-            pa.default_memory_pool().release_unused()
+            _give_back_memory()
             t = kept[-1]["plant_time_s"]
             if len(t) and kept[0]["plant_time_s"][0] <= t[-1] - seconds:
                 break
