@@ -16,6 +16,7 @@ import numpy as np
 from rig.evaluate import metrics as m
 from rig.evaluate.facts import RunFacts
 from rig.evaluate.measurements import Judgement, Measurement, count
+from rig.evaluate.stream import stream_judge
 from rig.plan.scenario import (
     AllPresented,
     C2Pitch,
@@ -422,6 +423,7 @@ JUDGES: dict[str, Callable[[Any, RunFacts], Judgement]] = {
     "platform_identified": platform_identified,
     "sensor_accuracy": sensor_accuracy,
     "c2_pitch": c2_pitch,
+    "stream": stream_judge,
 }
 
 

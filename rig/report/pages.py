@@ -20,8 +20,10 @@ from rig.evaluate.evaluate import Evaluation
 from rig.evaluate.facts import RunFacts, output_bit
 from rig.evaluate.loaded import RunData
 from rig.evaluate.measurements import Judgement
+from rig.evaluate.stream import StreamFacts
 from rig.records.schema import RunInfo
 from rig.report import text
+from rig.report.stream_plots import plot_stream
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,11 +63,16 @@ def plot_run(data: RunData, facts: RunFacts, folder: Path) -> list[Path]:
     errors = [float("nan") if e is None else e for e in facts.trigger_errors_m]
     if errors:
         fig, ax = plt.subplots(figsize=(6, 3))
-        ax.bar(range(1, len(errors) + 1), np.asarray(errors) * 1e3)
+        if len(errors) <= 200:
+            ax.bar(range(1, len(errors) + 1), np.asarray(errors) * 1e3)
+        else:  # a stream's thousands: points, not bars (one artist, not one each)
+            ax.plot(range(1, len(errors) + 1), np.asarray(errors) * 1e3, ".", markersize=2)
         ax.set_xlabel("trigger")
         ax.set_ylabel("front - E_D (mm)")
         ax.set_title("trigger error (truth at the trigger frame)")
         paths.append(_save(plt, fig, folder / "plot_trigger_error.png"))
+    if isinstance(facts.stream, StreamFacts):
+        paths.append(plot_stream(plt, facts.stream, folder / "plot_stream.png"))
     return paths
 
 

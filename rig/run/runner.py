@@ -45,6 +45,7 @@ from controller.config import ClockConfig, ClockKind, ControllerConfig, with_end
 from emulators.bl20.gateway import Bl20Gateway
 from emulators.bl20.modbus_server import Bl20ModbusServer
 from emulators.canbus.asc_recorder import CanRecorder
+from emulators.canbus.blf_recorder import BlfRecorder
 from emulators.canbus.bus_attachment import AttachedBus, CanSpec
 from emulators.canbus.cia402_drive import Cia402Drive, build_rig_drives
 from emulators.canbus.cia402_state_machine import State402
@@ -59,9 +60,16 @@ from rig.plant.locked import LockedPlant
 from rig.plant.simulate import ensure_fmu
 from rig.records.canopen import controlword_cob_ids
 from rig.records.provenance import Provenance, provenance
-from rig.records.schema import CONTROLLER_CONNECTION, STOP_REQUESTED, RunInfo
+from rig.records.schema import (
+    CAN_FILE,
+    CONTROLLER_CONNECTION,
+    STOP_REQUESTED,
+    RunInfo,
+    gzip_file,
+)
 from rig.records.trace import ORIGIN_KEY, PROVENANCE_KEY, TraceRecorder
 from rig.run import external
+from rig.run.feed import StreamFeed
 from rig.run.host_load import BusyProcesses
 from rig.run.interfaces import RIG_DEFAULT, Interfaces
 from rig.run.peers import peer_belongs_to
@@ -89,7 +97,14 @@ TICK_S = 0.002
 FLUSH_EVERY_S = 0.05
 ANALOG = tuple(s.fmu_variable for s in SIGNALS)
 DEFAULT_CAN_BITRATE = 500_000  # the wire model's rate when neither scenario nor config sets one
-STALE_FILES = ("trace.parquet", "trace.arrows", "metrics.json", "report.html")
+STALE_FILES = (
+    "trace.parquet",
+    "trace.arrows",
+    "metrics.json",
+    "report.html",
+    "can.blf",
+    "can.jsonl.gz",
+)
 
 
 class RunError(RigError):
@@ -333,19 +348,16 @@ class _Run:
         fmu_path: Path,
         command: Callable[[Path], list[str]],
     ) -> None:
+        if self.plan.stream is not None:
+            # after the taps have closed it (the stack runs this later): an hour of a
+            # stream's bus record is gzipped, ten times smaller (docs/scenarios.md)
+            stack.callback(gzip_file, self.out / CAN_FILE)
         stack.callback(self.taps.close)
         trace = TraceRecorder(
             self.out, flush_rows=250, metadata={PROVENANCE_KEY: self.provenance.to_json()}
         )
         stack.callback(trace.close)
-        can_asc = CanRecorder(
-            path=self.out / "can.asc",
-            epoch_offset_s=self.epoch_offset_s,
-            notes=(
-                f"conveyor-hil run of {self.plan.name}; hub clock = the rig clock",
-                ASC_STAMPS[self.plan.time],
-            ),
-        )
+        can_asc = self._can_recorder()
         stack.callback(can_asc.close)
         self._can_asc = can_asc
         self.plant = Plant(
@@ -406,7 +418,9 @@ class _Run:
         self._drives_host = drives_host
         await self._start_controller(stack, command)
 
-    async def _start_bus(self, stack: contextlib.AsyncExitStack, can_asc: CanRecorder) -> None:
+    async def _start_bus(
+        self, stack: contextlib.AsyncExitStack, can_asc: CanRecorder | BlfRecorder
+    ) -> None:
         """The drives' bus with the run's taps: the hub, or with ``--can`` another
         python-can bus whose faults and record sit in the drives' own send and receive
         path (emulators/canbus/bus_attachment.py; no hub then)."""
@@ -426,6 +440,19 @@ class _Run:
         bus.add_tap(can_asc)
         bus.add_tap(self.taps.can_frame)
         bus.add_tap(self._truth_at_drum_frame)
+
+    def _can_recorder(self) -> CanRecorder | BlfRecorder:
+        """can.asc; for a stream, which may last an hour, can.blf (compressed)."""
+        if self.plan.stream is not None:
+            return BlfRecorder(path=self.out / "can.blf", epoch_offset_s=self.epoch_offset_s)
+        return CanRecorder(
+            path=self.out / "can.asc",
+            epoch_offset_s=self.epoch_offset_s,
+            notes=(
+                f"conveyor-hil run of {self.plan.name}; hub clock = the rig clock",
+                ASC_STAMPS[self.plan.time],
+            ),
+        )
 
     def _controller_pid(self) -> int | None:
         """The controller subprocess's PID once it is started (the host-load port's)."""
@@ -666,6 +693,11 @@ class _Run:
         self.taps.event("origin", plant_time_s=0.0)
         self._next_flush_s = 0.0
         self._walks = list(self.plan.walks)
+        self._feed = (
+            StreamFeed(self.plan, out=self.out, origin_clock_s=origin_clock_s)
+            if self.plan.stream is not None
+            else None
+        )
         self.locked.on_row = self._on_row
         stop = asyncio.Event()
         ticker = asyncio.create_task(
@@ -696,6 +728,8 @@ class _Run:
                 # the truth covers the run: rows at the controller's shutdown (whose
                 # instant follows a signal) would make two equal runs' tables differ
                 self.locked.on_row = None
+                if self._feed is not None:
+                    self._feed.close()
         show.end()
         wall_s = time.monotonic() - started_wall_s
         self.info.cpu_s = {k: v - started_cpu.get(k, 0.0) for k, v in self._cpu_s().items()}
@@ -741,6 +775,8 @@ class _Run:
         while self._walks and self._walks[0][0] <= plant_time_s:
             self.plant.set(self._walks.pop(0)[1], allow={"input"})
             self._port.forget_inputs()
+        if self._feed is not None:
+            self._feed.on_row(row, self.plant)  # a stream's next birds into free slots
 
     async def _stop_controller(self) -> None:
         """SIGTERM the controller we started (by its PID), then SIGKILL if it lingers."""
