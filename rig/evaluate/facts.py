@@ -539,7 +539,8 @@ def run_facts(data: RunData) -> RunFacts:
 
 def _c2_pitches(data: RunData) -> list[tuple[float, float | None]]:
     """The pitches as the scenario's first ``c2_pitch`` expectation reads them (how long
-    after each landing, between which edges); its defaults where it has none."""
+    after each landing, between which edges); none where it has no such expectation."""
     wanted = next((e for e in data.plan.scenario.expect if isinstance(e, C2Pitch)), None)
-    e = wanted or C2Pitch(kind="c2_pitch", pitch_m=1.0, max_error_m=1.0)
-    return c2_pitches(data, settle_s=e.settle_s, edge=e.between[:-1])
+    if wanted is None:
+        return []
+    return c2_pitches(data, settle_s=wanted.settle_s, edge=wanted.between[:-1])
