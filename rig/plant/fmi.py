@@ -130,7 +130,7 @@ class _Getter:
             )
             if status > fmi2Warning:
                 raise FMICallException(function=self._c_name, status=status)
-            values = list(self._values)
+            values = self._values[:]  # a list of Python numbers, as list() gives, faster
         if self._boolean:
             # fmpy returns fmi2Boolean as the C int it is: a Boolean is a bool here
             # (the truth trace stores it as one)
@@ -246,6 +246,8 @@ class Plant:
                 detail = self._log.last() or "no message from the FMU"
                 raise PlantError(f"{self.fmu_path.name}: {getter.method} failed: {detail}") from exc
             result.update(zip(getter.names, values, strict=True))
+        if len(plan) == 1:
+            return result  # one type: already in the order asked (a getter keeps it)
         return {name: result[name] for name in key}
 
     def units(self, names: Iterable[str]) -> dict[str, str | None]:

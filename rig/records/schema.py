@@ -18,10 +18,14 @@ nobody parses these files with string keys of their own.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import IO, Any, ClassVar
+
+_SENDER_JSON: dict[str, str] = {}
+"""A CAN sender's name as JSON (a handful of names, each encoded once)."""
 
 MODBUS_FILE = "modbus.jsonl"
 OUTPUTS_FILE = "outputs.jsonl"
@@ -126,6 +130,23 @@ class CanRecord:
             "sender": self.sender,
         }
 
+    def to_line(self) -> str:
+        """``json.dumps(self.to_json(), separators=(",", ":"))``, the line of can.jsonl,
+        spelled out: it is written for every frame (tests/rig/test_records.py compares
+        the two). A finite float's JSON is its repr; anything else takes json's path."""
+        clock_s = self.clock_s
+        sender = _SENDER_JSON.get(self.sender)
+        if sender is None:
+            if len(_SENDER_JSON) >= 256:
+                _SENDER_JSON.clear()  # a long suite's many client names: kept bounded
+            sender = _SENDER_JSON[self.sender] = json.dumps(self.sender)
+        if type(clock_s) is not float or not math.isfinite(clock_s) or type(self.can_id) is not int:
+            return json.dumps(self.to_json(), separators=(",", ":"))
+        return (
+            f'{{"clock_s":{clock_s!r},"id":{self.can_id},"data":"{self.data.hex()}",'
+            f'"sender":{sender}}}'
+        )
+
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> CanRecord:
         return cls(
@@ -209,6 +230,11 @@ class JsonLinesWriter:
         if self._file is not None:
             self._file.write(json.dumps(doc, separators=(",", ":")) + "\n")
 
+    def write_line(self, line: str) -> None:
+        """One line already encoded (a record's ``to_line``)."""
+        if self._file is not None:
+            self._file.write(line + "\n")
+
     def flush(self) -> None:
         if self._file is not None:
             self._file.flush()
@@ -234,6 +260,9 @@ class RecordWriter:
         self, record: ModbusRecord | OutputChange | CanRecord | RunEvent | FaultEvent
     ) -> None:
         sink = self._files[record.FILE]
+        if isinstance(record, CanRecord):
+            sink.write_line(record.to_line())
+            return
         sink.write(record.to_json())
         if record.FILE == EVENTS_FILE:
             sink.flush()

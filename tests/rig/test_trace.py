@@ -50,3 +50,29 @@ def test_killed_writer_leaves_a_readable_cut_short_trace(tmp_path: Path) -> None
     assert not trace.complete
     # three batches of 10 were flushed before the kill; the last 5 rows were in memory
     assert trace.table.column("x").to_pylist() == [float(k) for k in range(30)]
+
+
+def test_every_value_of_every_row_comes_back_in_its_column(tmp_path: Path) -> None:
+    # rows are buffered as tuples and turned into columns at flush: each value must land
+    # in its own column and row, whatever the flush size (one not dividing the row count)
+    rows = [
+        {
+            "rig_time_s": 0.66 + k * 0.002,
+            "plant_time_s": k * 0.002 + 1e-13 * (k % 3),
+            "x_m": (-1.0) ** k * k / 7.0,
+            "count": k * 3,
+            "flag": k % 5 == 1,
+        }
+        for k in range(53)
+    ]
+    recorder = TraceRecorder(tmp_path, flush_rows=10)
+    for row in rows:
+        recorder.append(row)
+    recorder.close()
+    table = recover(tmp_path).table
+    assert table.column_names == list(rows[0])
+    assert table.to_pylist() == rows
+    with pytest.raises(ValueError, match="columns"):  # the same names in another order
+        other = TraceRecorder(tmp_path / "b")
+        other.append({"a": 1.0, "b": 2.0})
+        other.append({"b": 2.0, "a": 1.0})
