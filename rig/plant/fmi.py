@@ -138,6 +138,24 @@ class _Getter:
         return values
 
 
+class _GetPlan:
+    """How :meth:`Plant.get` reads one list of names: its getters (one per type, each in
+    the order asked) and where each name's value lies in their values put end to end.
+    ``order`` is None when that is the order asked already (``names``: the getters'
+    names end to end); a repeated name keeps its first place, as a dict of the names
+    would."""
+
+    def __init__(self, key: tuple[str, ...], getters: list[_Getter]) -> None:
+        self.getters = getters
+        self.names = tuple(name for getter in getters for name in getter.names)
+        first: dict[str, int] = {}
+        for position, name in enumerate(self.names):
+            first.setdefault(name, position)
+        self.order: list[int] | None = [first[name] for name in key]
+        if self.names == key:
+            self.order = None
+
+
 class Plant:
     """One instance of the ConveyorPlant FMU, initialized and ready to step.
 
@@ -156,7 +174,7 @@ class Plant:
     ) -> None:
         self.fmu_path = Path(fmu_path)
         self._log = _LogBook()
-        self._get_plans: dict[tuple[str, ...], list[_Getter]] = {}
+        self._get_plans: dict[tuple[str, ...], _GetPlan] = {}
         description = read_model_description(str(self.fmu_path))
         self._vars: dict[str, _VarRef] = {
             v.name: _VarRef(v.name, v.type, v.valueReference, v.causality, v.unit)
@@ -232,23 +250,22 @@ class Plant:
             # Grouped by type once per name list: the rig reads the same ~50 names every
             # ticker row and at every request.
             refs = self._refs(key)
-            plan = [
+            getters = [
                 _Getter(self._fmu, type_name, [r.value_reference for r in chosen], chosen)
                 for type_name in ("Real", "Integer", "Boolean")
                 if (chosen := [r for r in refs if r.type == type_name])
             ]
-            self._get_plans[key] = plan
-        result: dict[str, Value] = {}
-        for getter in plan:
+            plan = self._get_plans[key] = _GetPlan(key, getters)
+        values: list[Value] = []
+        for getter in plan.getters:
             try:
-                values = getter.read()
+                values += getter.read()
             except FMICallException as exc:
                 detail = self._log.last() or "no message from the FMU"
                 raise PlantError(f"{self.fmu_path.name}: {getter.method} failed: {detail}") from exc
-            result.update(zip(getter.names, values, strict=True))
-        if len(plan) == 1:
-            return result  # one type: already in the order asked (a getter keeps it)
-        return {name: result[name] for name in key}
+        if plan.order is None:
+            return dict(zip(plan.names, values, strict=True))
+        return dict(zip(key, [values[i] for i in plan.order], strict=True))
 
     def units(self, names: Iterable[str]) -> dict[str, str | None]:
         """The model description's unit of each variable (None: it declares none, as

@@ -71,8 +71,7 @@ class TraceRecorder:
         self.flush_rows = flush_rows
         self._columns: list[str] | None = None
         self._schema: pa.Schema | None = None
-        self._column_names: tuple[str, ...] = ()
-        self._pending: list[tuple[Value, ...]] = []
+        self._rows: dict[str, list[Value]] = {}
         self._buffered = 0
         self._sink: pa.OSFile | None = None
         self._writer: ipc.RecordBatchStreamWriter | None = None
@@ -80,17 +79,16 @@ class TraceRecorder:
     def append(self, row: Mapping[str, Value]) -> None:
         if self._columns is None:
             self._columns = list(row)
-            self._column_names = tuple(self._columns)
             self._schema = self._make_schema(row)
+            self._rows = {n: [] for n in self._columns}
             self._sink = pa.OSFile(str(self.stream_path), "wb")
             self._writer = ipc.new_stream(self._sink, self._schema)
-        if tuple(row) != self._column_names:
+        if list(row) != self._columns:
             raise ValueError(
                 f"trace row has columns {sorted(row)}, expected {sorted(self._columns)}"
             )
-        # kept as the row's values, turned into columns at flush (one append per row,
-        # not one per column: the plant ticker appends a row every 2 ms)
-        self._pending.append(tuple(row.values()))
+        for name, value in row.items():
+            self._rows[name].append(value)
         self._buffered += 1
         if self._buffered >= self.flush_rows:
             self.flush()
@@ -116,14 +114,12 @@ class TraceRecorder:
             return
         assert self._schema is not None
         assert self._sink is not None
-        columns = list(zip(*self._pending, strict=True))  # the schema's order: the rows'
         batch = pa.record_batch(
-            [pa.array(list(c), type=f.type) for c, f in zip(columns, self._schema, strict=True)],
-            schema=self._schema,
+            [pa.array(self._rows[f.name], type=f.type) for f in self._schema], schema=self._schema
         )
         self._writer.write_batch(batch)
         self._sink.flush()
-        self._pending = []
+        self._rows = {n: [] for n in self._rows}
         self._buffered = 0
 
     def close(self) -> Path | None:

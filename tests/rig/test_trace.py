@@ -72,7 +72,8 @@ def test_every_value_of_every_row_comes_back_in_its_column(tmp_path: Path) -> No
     table = recover(tmp_path).table
     assert table.column_names == list(rows[0])
     assert table.to_pylist() == rows
+    other = TraceRecorder(tmp_path / "b")
+    other.append({"a": 1.0, "b": 2.0})
     with pytest.raises(ValueError, match="columns"):  # the same names in another order
-        other = TraceRecorder(tmp_path / "b")
-        other.append({"a": 1.0, "b": 2.0})
         other.append({"b": 2.0, "a": 1.0})
+    other.close()
