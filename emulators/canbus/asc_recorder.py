@@ -106,10 +106,25 @@ class CanRecorder:
         self.frames_recorded = 0
 
     def __call__(self, frame: CanFrame) -> None:
-        """Record ``frame`` (the hub calls this for every delivered frame)."""
-        self._writer.on_message_received(
-            frame_to_message(frame, epoch_offset_s=self.epoch_offset_s)
-        )
+        """Record ``frame`` (the hub calls this for every delivered frame).
+
+        A data frame's line is built here from python-can's own format
+        (``FORMAT_MESSAGE``), as its ``on_message_received`` builds it for the message
+        :func:`frame_to_message` makes (channel 0 written as 1, received, a data frame
+        of ``len(data)`` bytes), without making that message: it is once per frame
+        (tests/canbus/test_asc_recorder.py compares the two files). Error frames take
+        python-can's path."""
+        if frame.is_error_frame:
+            self._writer.on_message_received(
+                frame_to_message(frame, epoch_offset_s=self.epoch_offset_s)
+            )
+        else:
+            data = frame.data
+            arb_id = f"{frame.can_id:X}x" if frame.is_extended_id else f"{frame.can_id:X}"
+            line = self._writer.FORMAT_MESSAGE.format(
+                channel=1, id=arb_id, dir="Rx", dtype=f"d {len(data):x}", data=data.hex(" ").upper()
+            )
+            self._writer.log_event(line, frame.delivered_at_s + self.epoch_offset_s)
         self.frames_recorded += 1
 
     def mark_origin(self, *, clock_s: float) -> None:
