@@ -49,6 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, load_config
 from controller.core import (
+    CYCLE_BAND,
     ControllerCore,
     DriveActuals,
     PollInputs,
@@ -70,7 +71,6 @@ from rig.plant.simulate import ensure_fmu
 from rig.run.runner import ANALOG
 
 C2_SPEED_M_S = load_config(PACKAGED_PLANT_CONFIG).singulation.c2_speed_m_s  # the pitch's speed
-HELD_FRACTION = 0.10  # a cycle is held when within 10 % of t_c (the bound)
 RUN_WALL_CAP_S = 300.0
 
 
@@ -432,7 +432,7 @@ def unlogged_lost(events: list[dict[str, Any]], cycles_s: list[float], *, cycle_
     logged = {round(e["cycle_started_at_s"], 6) for e in events if e["event"] == "cycle_lost"}
     count = 0
     for k, cycle in enumerate(cycles_s):
-        if k == 0 or abs(cycle - cycle_s) <= HELD_FRACTION * cycle_s or k >= len(sent):
+        if k == 0 or abs(cycle - cycle_s) <= CYCLE_BAND * cycle_s or k >= len(sent):
             continue
         count += round(sent[k], 6) not in logged
     return count
@@ -477,7 +477,7 @@ class Cell:
 
     @property
     def held(self) -> bool:
-        return bool(self.errors_s) and max(self.errors_s) <= HELD_FRACTION * self.cycle_s
+        return bool(self.errors_s) and max(self.errors_s) <= CYCLE_BAND * self.cycle_s
 
     @property
     def inside(self) -> bool:
@@ -565,7 +565,7 @@ def main() -> int:
         env = cell.env
         errors = cell.errors_s
         in15 = env.d_min_15_m <= cell.spacing_m <= env.d_max_15_m
-        late = sum(e > HELD_FRACTION * cell.cycle_s for e in errors)
+        late = sum(e > CYCLE_BAND * cell.cycle_s for e in errors)
         presented = f"{min(cell.presented, default=0)}/{args.birds}x{len(cell.presented)}"
         print(
             f"{cell.cycle_s:6.2f} {cell.spacing_m:6.3f} {'in' if in15 else 'out':>5} "

@@ -907,7 +907,8 @@ class ControllerCore:
             # nothing in view: the next presentation is planned for the cycle's end (not
             # known once the cycle is lost to an object not yet seen)
             start = self._cycle_start_s
-            self._eta_s = None if start is None or self._cycle_lost else start + sing.cycle_s
+            if sing.c2_pitch:  # the only reader of the ETA (_c2_speed_m_s)
+                self._eta_s = None if start is None or self._cycle_lost else start + sing.cycle_s
             empty = pair is not None and not pair.occupied
             return self._blind_speed_m_s(now=now, lah_empty=empty, events=events), None
         # The offset is against the belt at measurement time: the front now is the
@@ -926,7 +927,8 @@ class ControllerCore:
         if self._cycle_start_s is None:
             self._cycle_start_s = now
         self._judge_cycle(now=now, distance_m=sing.e_d_m - front, c1=c1, events=events)
-        self._eta_s = self._arrival_eta_s(now=now, distance_m=sing.e_d_m - front, c1=c1)
+        if sing.c2_pitch:  # the only reader of the ETA; up to 800 integration steps a poll
+            self._eta_s = self._arrival_eta_s(now=now, distance_m=sing.e_d_m - front, c1=c1)
         if sing.use_law_14 and sing.law is SpeedLaw.LAG_AWARE:
             speed = lag_aware_speed_m_s(
                 distance_to_go_m=sing.e_d_m - front,

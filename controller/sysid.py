@@ -12,8 +12,9 @@ the damped period.
 
 (11b) takes two peaks only.  At the gateway's 40 ms polls and the LAH's 5 mm pitch each
 peak is off by up to a beam and its instant by up to half a poll, so the two-peak ratio
-lost c by some 20 % (the rig saw it first).  :func:`identify_platform` therefore fits the
-same decrement by least squares over every peak AND trough above a minimum amplitude:
+lost c by some 20 % (as the rig first saw it; the tests show more than 5 %).
+:func:`identify_platform` therefore fits the same decrement by least squares over every
+peak AND trough above a minimum amplitude:
 ``e_i = r + s_i A exp(-sigma t_i)`` (s_i = +1 at a peak, -1 at a trough), with the rest
 position r fitted too, so a constant offset (half a beam of an edge, a rest estimated
 from quantized readings) drops out, and delta = sigma t_d.  The damped period t_d is the
@@ -129,19 +130,6 @@ def _parabola_vertex(
         return 0.0, mid
     at = min(h_r, max(-h_l, -b / (2.0 * a)))
     return at, mid + b * at + a * at * at
-
-
-def find_peaks(*, times_s: Sequence[float], positions_m: Sequence[float]) -> tuple[Peak, ...]:
-    """Positive local maxima of :func:`find_extrema`.
-
-    Raises:
-        ControllerError: the sequences differ in length.
-    """
-    return tuple(
-        Peak(at_s=e.at_s, value_m=e.value_m)
-        for e in find_extrema(times_s=times_s, positions_m=positions_m)
-        if e.upper and e.value_m > 0.0
-    )
 
 
 def damping_ratio_from_decrement(delta: float) -> float:

@@ -211,15 +211,5 @@ class AttachedBus:
                 self.stats.frames_dropped += 1
                 self.faults.counters.dropped_bus_off += 1
                 continue
-            self._go(
-                CanFrame(
-                    can_id=frame.can_id,
-                    data=frame.data,
-                    is_extended_id=frame.is_extended_id,
-                    received_at_s=frame.received_at_s,
-                    delivered_at_s=now_s,
-                    sender=frame.sender,
-                ),
-                go,
-            )
+            self._go(frame.delivered_at(now_s), go)
         self._arm()

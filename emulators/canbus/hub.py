@@ -81,6 +81,20 @@ class CanFrame:
     sender: str
     is_error_frame: bool = False
 
+    def delivered_at(self, now_s: float) -> CanFrame:
+        """The same frame, gone onto the bus at ``now_s`` (after a delay fault held it, or
+        the modelled wire). Spelled out rather than ``dataclasses.replace``: it runs once
+        per frame on a modelled wire."""
+        return CanFrame(
+            can_id=self.can_id,
+            data=self.data,
+            is_extended_id=self.is_extended_id,
+            received_at_s=self.received_at_s,
+            delivered_at_s=now_s,
+            sender=self.sender,
+            is_error_frame=self.is_error_frame,
+        )
+
 
 FrameTap = Callable[[CanFrame], None]
 
@@ -773,16 +787,7 @@ class CanHub:
                 self.stats.frames_dropped += 1
                 self.faults.counters.dropped_bus_off += 1
                 continue
-            self._deliver(
-                CanFrame(
-                    can_id=frame.can_id,
-                    data=frame.data,
-                    is_extended_id=frame.is_extended_id,
-                    received_at_s=frame.received_at_s,
-                    delivered_at_s=now_s,
-                    sender=frame.sender,
-                )
-            )
+            self._deliver(frame.delivered_at(now_s))
         self._arm_delay_timer()
 
     def _deliver(self, frame: CanFrame) -> None:
@@ -795,15 +800,7 @@ class CanHub:
         self._bus_free_at_s = start_s + frame_duration_s(
             dlc=len(frame.data), extended=frame.is_extended_id, bitrate=self._wire_bitrate
         )
-        on_wire = CanFrame(  # dataclasses.replace, spelled out: it is once per frame
-            can_id=frame.can_id,
-            data=frame.data,
-            is_extended_id=frame.is_extended_id,
-            received_at_s=frame.received_at_s,
-            delivered_at_s=self._bus_free_at_s,
-            sender=frame.sender,
-            is_error_frame=frame.is_error_frame,
-        )
+        on_wire = frame.delivered_at(self._bus_free_at_s)
         if not self._wire and self._only_batched_receivers(frame.sender):
             self._transmit(on_wire)  # gathered for its instant (batch_watched)
             return

@@ -161,8 +161,12 @@ def pass_rate(expectation: PassRate, outcomes: Sequence[RunOutcome]) -> Judgemen
     ``min_fraction``; a run with no metrics is not passed."""
     kind = expectation.expectation
     asked = [o for o in outcomes if kind == "run" or kind in o.judged]
-    passed = [o for o in asked if o.metrics is not None and passed_expectation(o.metrics, kind)]
-    failed = [o.run_id for o in asked if o not in passed]
+    passed, failed = [], []
+    for o in asked:
+        if o.metrics is not None and passed_expectation(o.metrics, kind):
+            passed.append(o)
+        else:
+            failed.append(o.run_id)
     rate = len(passed) / len(asked) if asked else None
     return Judgement(
         kind=f"pass_rate {kind}",

@@ -120,7 +120,7 @@ def connect(choice: ClusterChoice) -> Iterator[Any]:
 def _close(thing: Any) -> None:
     # Dask seam: closing a client or a cluster whose workers are being killed (Ctrl-C)
     # can raise timeouts or connection errors of its own; the campaign's files are
-    # already written by then, so a failed close is only logged.
+    # written after it from what finished, so a failed close is only logged.
     try:
         thing.close(timeout=CLOSE_TIMEOUT_S)
     except Exception as exc:
@@ -133,7 +133,6 @@ class Submitted:
 
     client: Any
     futures: dict[str, Any]
-    workers: int
 
     def states(self) -> dict[str, str]:
         """Run id -> pending, finished, error, cancelled or lost."""
@@ -150,9 +149,6 @@ class Submitted:
             min(len(keys), int(info.get(addr, {}).get("nthreads", 1)))
             for addr, keys in processing.items()
         )
-
-    def result(self, run_id: str) -> Any:
-        return self.futures[run_id].result()
 
     def error(self, run_id: str) -> str:
         """Why a run's task failed (its exception, e.g. KilledWorker)."""
@@ -181,14 +177,7 @@ def submit(
         )
         for t in tasks
     }
-    try:
-        workers = sum(
-            int(w.get("nthreads", 1))
-            for w in client.scheduler_info(n_workers=-1)["workers"].values()
-        )
-    except Exception:  # Dask seam: the count only paces the ETA
-        workers = 1
-    return Submitted(client=client, futures=futures, workers=max(1, workers))
+    return Submitted(client=client, futures=futures)
 
 
 def wait_for_workers(client: Any, *, n: int, timeout_s: float) -> None:

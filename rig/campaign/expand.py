@@ -36,8 +36,6 @@ from common.field_hints import extra_key_hint
 from rig.campaign.spec import (
     RIG_KINDS,
     Campaign,
-    EveryRun,
-    PassRate,
     RandomAxis,
     load_campaign,
 )
@@ -469,8 +467,8 @@ def _check_expectations(
     """Every aggregate expectation names an expectation that some run judges."""
     problems = []
     for index, expectation in enumerate(campaign.expect):
-        kind = expectation.expectation if isinstance(expectation, EveryRun | PassRate) else None
-        if kind is None or kind == "run":
+        kind = expectation.expectation
+        if kind == "run":
             continue
         if not any(kind in r.judged for r in runs):
             loc: Loc = ("expect", index)

@@ -17,8 +17,7 @@ from rig.campaign.expand import SAMPLE_COLUMN, CompiledCampaign
 from rig.campaign.results import FINISHED, RunResult
 from rig.campaign.spec import EveryRun
 from rig.evaluate.measurements import Judgement
-from rig.report import text
-from rig.report.pages import IMG_LOADED, STYLE, RunSummary, write_junit
+from rig.report.pages import IMG_LOADED, STYLE, RunSummary, verdict_table, write_junit
 
 WORST_SHOWN = 10
 MAX_CATEGORIES = 12  # more distinct values than this: the parameter is binned
@@ -52,21 +51,6 @@ def write_campaign_junit(
             )
         )
     return write_junit(out / "junit.xml", summaries, suite=campaign.name)
-
-
-def _verdict_table(judgements: Sequence[Judgement]) -> str:
-    rows = []
-    for j in judgements:
-        verdict = "PASS" if j.passed else "FAIL"
-        rows.append(
-            f"<tr class='{verdict.lower()}'><td>{html.escape(text.requirement(j))}</td>"
-            f"<td>{html.escape(text.limits(j))}</td><td>{html.escape(text.measured(j))}</td>"
-            f"<td class='verdict'>{verdict}</td><td>{html.escape(j.why)}</td></tr>"
-        )
-    return (
-        "<table class='verdicts'><tr><th>requirement</th><th>limit</th><th>measured</th>"
-        "<th>verdict</th><th>margin / note</th></tr>" + "".join(rows) + "</table>"
-    )
 
 
 def key_measurements(campaign: CompiledCampaign) -> list[EveryRun]:
@@ -265,7 +249,7 @@ def write_campaign_report(
 <p>file: {html.escape(str(campaign.path))}; every run's own report is linked below;
 <code>campaign.parquet</code> holds a row per run.</p>
 <h2>Verdicts over the runs</h2>
-{_verdict_table(judgements)}
+{verdict_table(judgements)}
 <h2>Worst runs</h2>
 {_runs_table(worst_runs(campaign, results), columns, keys)}
 <h2>Plots</h2>

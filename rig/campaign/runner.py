@@ -110,7 +110,7 @@ def run_campaign(
                         ended = done + len(errors)
                         show.show(
                             done=ended,
-                            running=submitted.running(),
+                            running=submitted.running,
                             failed=len(errors),
                             force=ended == len(todo),
                         )

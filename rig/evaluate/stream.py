@@ -70,8 +70,9 @@ from rig.records.schema import (
     RunInfo,
     read_json_lines,
 )
+from rig.records.trace import ROW_GROUP_ROWS
 
-CHUNK_ROWS = 16_384  # about 30 s of trace at the rig's 2 ms tick plus the event rows
+CHUNK_ROWS = ROW_GROUP_ROWS  # the trace's row group: about 30 s at the 2 ms tick plus event rows
 WINDOW_S = 60.0  # the per-window figures: one a minute of plant time
 TAIL_S = 30.0  # the trace the report draws: the run's last half minute
 SLIVER_S = 0.5  # a last window shorter than this joins the one before
@@ -267,8 +268,8 @@ def _give_back_memory() -> None:
     releases what it caches, and glibc's malloc, whose mmap threshold rises once large
     blocks have been freed, so that the chunks' arrays (128 KiB a column) then come from
     a heap that only grows, is asked to trim it (malloc_trim; nothing where the C
-    library has none). Without it the evaluation of 20 plant minutes peaked 13 MiB
-    above that of 5."""
+    library has none). It keeps the evaluation's peak from growing with the run: the
+    peaks bench/soak.py prints for 1, 5 and 20 plant minutes are with it."""
     pa.default_memory_pool().release_unused()
     if _MALLOC_TRIM is not None:
         _MALLOC_TRIM(0)

@@ -39,7 +39,7 @@ class DurationHistogram:
             index = _BINS + 1
         else:
             index = 1 + int(math.log10(value_s / LOW_S) * PER_DECADE)
-        self.counts[min(index, _BINS + 1)] += 1
+        self.counts[index] += 1
         self.count += 1
         self.sum_s += value_s
         self.max_s = max(self.max_s, value_s)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import html
 import socket
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -126,7 +127,8 @@ def _plot_motion(plt: Any, data: RunData, facts: RunFacts, path: Path) -> Path:
     return _save(plt, fig, path)
 
 
-def _table(judgements: list[Judgement]) -> str:
+def verdict_table(judgements: Sequence[Judgement]) -> str:
+    """The verdicts as the report's table: requirement, limit, measured, verdict, margin."""
     rows = []
     for j in judgements:
         verdict = "PASS" if j.passed else "FAIL"
@@ -235,7 +237,7 @@ def write_run_report(folder: Path, evaluation: Evaluation) -> Path:
 <title>{html.escape(facts.scenario)}</title>{STYLE}</head><body>
 <h1>Scenario {html.escape(facts.scenario)}</h1>
 <p class='banner {"pass" if passed else "fail"}'>{"PASSED" if passed else "FAILED"}</p>{cut}
-{_table(evaluation.judgements)}
+{verdict_table(evaluation.judgements)}
 <h2>Measurements</h2>
 {_numbers(evaluation.judgements)}
 <h2>Provenance</h2>
@@ -275,7 +277,7 @@ def write_suite_report(folder: Path, runs: list[RunSummary]) -> Path:
             f"<img src='{r.folder.name}/{p.name}' alt='{p.stem}' width='600' {IMG_LOADED}>"
             for p in plots
         )
-        sections.append(f"<h2>{html.escape(r.name)}</h2>{_table(r.judgements)}{imgs}")
+        sections.append(f"<h2>{html.escape(r.name)}</h2>{verdict_table(r.judgements)}{imgs}")
     total = sum(1 for r in runs if r.passed)
     verdict = "pass" if total == len(runs) else "fail"
     banner = f"<p class='banner {verdict}'>{total} of {len(runs)} scenarios passed</p>"

@@ -38,8 +38,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from common.errors import RigError
-from controller.config import ControllerConfig, with_endpoints
-from emulators.canbus.bus_attachment import CanSpec
+from controller.config import ControllerConfig
 from rig.records.schema import CONTROLLER_CONNECTION, ModbusRecord
 from rig.run.interfaces import Bind, Interfaces
 from rig.run.progress import Progress
@@ -83,35 +82,6 @@ def connect_host(bind: Bind) -> str:
     """The address a controller connects to for a listener bound at ``bind``: the bind
     address, or 127.0.0.1 for a wildcard (any address of this machine will do)."""
     return "127.0.0.1" if bind.host in WILDCARD_HOSTS else bind.host
-
-
-def endpoint_config(
-    config: ControllerConfig,
-    *,
-    gateway: Bind,
-    gateway_port: int,
-    hub: Bind,
-    hub_port: int,
-    hub_channel: str,
-    can: CanSpec | None,
-) -> ControllerConfig:
-    """The controller's config pointed at this run's interfaces (its clock unchanged)."""
-    if can is None:
-        interface, channel = "socketcand", hub_channel
-        options: dict[str, str | int | float] = {"host": connect_host(hub), "port": hub_port}
-        bitrate = None
-    else:
-        interface, channel, options = can.interface, can.channel, dict(can.options)
-        bitrate = config.can.bitrate
-    return with_endpoints(
-        config,
-        gateway_host=connect_host(gateway),
-        gateway_port=gateway_port,
-        can_interface=interface,
-        can_channel=channel,
-        can_bitrate=bitrate,
-        can_options=options,
-    )
 
 
 class Taps(Protocol):
@@ -229,7 +199,7 @@ def announce(
     else:
         start = "the run starts once it polls, writes its outputs and has enabled every drive"
     tty = " (press Enter to start at once)" if _stdin_is_tty() else ""
-    wait_s = max(interfaces.wait_controller_s, interfaces.start_after_s or 0.0)
+    wait_s = interfaces.wait_s
     print_line(f"{start}{tty}; waiting at most {wait_s:g} s for it")
 
 
@@ -289,7 +259,7 @@ async def wait_for_start(
     controller has polled. Returns what started it. Raises ExternalControllerError
     after the stated wait, saying what was and was not seen."""
     started_s = now_s()
-    wait_s = max(interfaces.wait_controller_s, interfaces.start_after_s or 0.0)
+    wait_s = interfaces.wait_s
     deadline_s = started_s + wait_s
     told_no_poll = False
     while True:

@@ -78,6 +78,12 @@ class Interfaces:
     wait_controller_s: float = DEFAULT_WAIT_CONTROLLER_S
     start_after_s: float | None = None
 
+    @property
+    def wait_s(self) -> float:
+        """How long the rig waits for an external controller: the stated wait, or the
+        operator's fixed start if that is later."""
+        return max(self.wait_controller_s, self.start_after_s or 0.0)
+
     def warnings(self) -> list[str]:
         """One line for each listener that is not on loopback: reachable from the
         network, it must be meant (docs/fat.md)."""

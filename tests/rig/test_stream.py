@@ -302,7 +302,7 @@ def test_every_bird_of_a_good_stream_is_accounted_for_and_passes(tmp_path: Path)
     assert isinstance(sf, stream_eval.StreamFacts)
     assert [b.fate for b in sf.birds] == ["presented"] * N_BIRDS
     assert [b.presented_s for b in sf.birds] == pytest.approx(_on_cycle(), abs=0.003)
-    assert all(abs(b.trigger_error_m or 1.0) < 1e-3 for b in sf.birds)
+    assert all(b.trigger_error_m is not None and abs(b.trigger_error_m) < 1e-3 for b in sf.birds)
     assert ev.facts.trigger_errors_m == pytest.approx([0.0] * N_BIRDS, abs=1e-3)
     assert ev.passed, [j.to_json() for j in ev.judgements if not j.passed]
 
