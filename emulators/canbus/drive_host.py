@@ -53,6 +53,10 @@ class DriveHost:
     ``local``: join that hub in this process instead (:meth:`CanHub.attach_local`, the
     hub served by this loop; virtual time): no socket and no thread, each frame for the
     drives handed to the same listeners on the loop's next iteration.
+
+    ``ticked_by_owner``: start no ticker; the owner calls :meth:`tick` every ``tick_s``
+    (virtual time's grid, which runs the drives' and the plant's ticks in one place)
+    and hands an error a tick raised to :meth:`tick_failed`.
     """
 
     def __init__(
@@ -64,6 +68,7 @@ class DriveHost:
         tick_s: float = 0.002,
         path: FramePath | None = None,
         local: CanHub | None = None,
+        ticked_by_owner: bool = False,
     ) -> None:
         if not 0.0005 <= tick_s <= 0.05:
             raise DriveError(f"tick period must be within 0.5..50 ms, got {tick_s * 1000} ms")
@@ -76,9 +81,10 @@ class DriveHost:
         self.network: canopen.Network | None = None
         self._notifier: can.Notifier | None = None
         self._ticker: asyncio.Task[None] | None = None
+        self.ticked_by_owner = ticked_by_owner
         self.tick_overruns = 0
         self.frames_taken = 0
-        self.next_tick_at_s = 0.0  # the loop time of the next tick
+        self._tick_error: BaseException | None = None
 
     @property
     def frames_sent(self) -> int:
@@ -104,8 +110,20 @@ class DriveHost:
         for drive in self.drives:
             drive.attach(network)
             drive.start()
-        self._ticker = asyncio.create_task(self._tick_forever(), name="cia402-ticker")
-        self._ticker.add_done_callback(_log_ticker_death)
+        if not self.ticked_by_owner:
+            self._ticker = asyncio.create_task(self._tick_forever(), name="cia402-ticker")
+            self._ticker.add_done_callback(_log_ticker_death)
+
+    def tick(self) -> None:
+        """One drive cycle of every drive, in order."""
+        for drive in self.drives:
+            drive.tick()
+
+    def tick_failed(self, exc: BaseException) -> None:
+        """A tick its owner called raised ``exc``: the drives tick no more, and
+        :meth:`close` re-raises it after the clean-up (as a ticker's death does)."""
+        log.error("drive ticks stopped: %r", exc)
+        self._tick_error = exc
 
     async def _join(self) -> None:
         try:
@@ -138,15 +156,13 @@ class DriveHost:
         loop = asyncio.get_running_loop()
         next_at = loop.time()
         while True:
-            for drive in self.drives:
-                drive.tick()
+            self.tick()
             next_at += self.tick_s
             delay_s = next_at - loop.time()
             if delay_s < 0.0:
                 self.tick_overruns += 1
                 next_at = loop.time()
                 delay_s = 0.0
-            self.next_tick_at_s = next_at
             await asyncio.sleep(delay_s)
 
     async def close(self) -> None:
@@ -163,6 +179,8 @@ class DriveHost:
                     await ticker
         finally:
             await self._disconnect()
+        if self._tick_error is not None:
+            raise self._tick_error
 
     async def _disconnect(self) -> None:
         for drive in self.drives:

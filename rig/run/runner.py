@@ -76,6 +76,7 @@ from rig.run.peers import peer_belongs_to
 from rig.run.progress import Progress
 from rig.run.taps import InterfaceTaps
 from rig.run.virtual_time import (
+    Grid,
     LoopClock,
     PeerCounts,
     TimeMaster,
@@ -311,6 +312,7 @@ class _Run:
         self.provenance = provenance
         self.epoch_offset_s = epoch_offset_s  # epoch = rig clock + this
         self.master = master  # virtual time: the time master (None: real time)
+        self.grid: Grid | None = None  # virtual time: the drives' and the plant's ticks
         self.out = out
         self.clock = clock
         self.info = info
@@ -406,9 +408,15 @@ class _Run:
             path=self.attached,
             # virtual time: the drives join the hub in this process (no socket, no thread)
             local=self.hub if self.master is not None else None,
+            # and tick on the master's grid, the plant after them at each instant
+            ticked_by_owner=self.master is not None,
         )
         await drives_host.start()
         stack.push_async_callback(drives_host.close)
+        if self.master is not None:
+            self.grid = self.master.make_grid(TICK_S)
+            self.grid.subscribe(drives_host.tick, on_error=drives_host.tick_failed)
+            stack.callback(self.grid.unsubscribe, drives_host.tick)
         if self.master is not None:
             self.master.wires = _RunWires(hub=self.hub, drives=drives_host, server=self.server)
         self.host_load = BusyProcesses(share_cpu_with=self._controller_pid)
@@ -675,11 +683,11 @@ class _Run:
     async def run(self, show: Progress) -> None:
         """Plant time 0 now; tick to ``duration_s`` unless the controller exits first.
 
-        In virtual time plant time 0 is the drives' next tick: the plant ticker and the
-        drive ticker have the same period, so from then on they fall on the same
-        instants and the loop wakes once for both (half the wake-ups, one plant step)."""
-        if self.master is not None:
-            await asyncio.sleep(max(0.0, self._drives_host.next_tick_at_s - self.clock.now_s()))
+        In virtual time plant time 0 is the grid's next instant, after the drives ticked
+        there: from then on the plant ticks on the same grid, after the drives at each
+        instant (rig.run.virtual_time.Grid)."""
+        if self.grid is not None:
+            await self.grid.next_instant()
         self.locked.start()
         origin_clock_s = self.locked.origin_clock_s
         self.info.state = "running"
@@ -700,8 +708,10 @@ class _Run:
         )
         self.locked.on_row = self._on_row
         stop = asyncio.Event()
-        ticker = asyncio.create_task(
-            self.locked.run_ticker(stop, until_s=self.plan.scenario.duration_s)
+        ticker: asyncio.Future[None] = (
+            asyncio.create_task(self.locked.run_ticker(stop, until_s=self.plan.scenario.duration_s))
+            if self.grid is None
+            else self._grid_ticker(self.grid, stop, until_s=self.plan.scenario.duration_s)
         )
         started_wall_s = time.monotonic()
         started_cpu = self._cpu_s()
@@ -747,6 +757,53 @@ class _Run:
             "frames_delivered": stats.frames_delivered,
             "frames_dropped": stats.frames_dropped,
         }
+
+    def _grid_ticker(
+        self, grid: Grid, stop: asyncio.Event, *, until_s: float
+    ) -> asyncio.Future[None]:
+        """The plant ticker on the grid (virtual time): what ``LockedPlant.run_ticker``
+        does, a tick now (plant time 0) and then one at each grid instant, after the
+        drives', until plant time reaches ``until_s`` or ``stop`` is set. The future is
+        done then, or carries the error a tick raised."""
+        done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        locked = self.locked
+
+        def tick() -> None:
+            if stop.is_set() or done.done():
+                grid.unsubscribe(tick)
+                if not done.done():
+                    done.set_result(None)
+                return
+            locked.tick()
+            if locked.plant.time_s >= until_s:
+                grid.unsubscribe(tick)
+                done.set_result(None)
+
+        def failed(exc: BaseException) -> None:
+            if not done.done():
+                done.set_exception(exc)
+
+        try:
+            tick()
+        except Exception as exc:
+            grid.unsubscribe(tick)
+            failed(exc)
+            return done
+        if not done.done():
+            grid.subscribe(tick, on_error=failed)
+            stop_waiter = asyncio.ensure_future(stop.wait())
+
+            def stopped(_: object) -> None:
+                if not done.done():
+                    done.set_result(None)
+
+            def finished(_: object) -> None:
+                stop_waiter.cancel()
+                grid.unsubscribe(tick)
+
+            stop_waiter.add_done_callback(stopped)
+            done.add_done_callback(finished)
+        return done
 
     def _cpu_s(self) -> dict[str, float]:
         """CPU seconds (user + system) so far of the rig process (every thread) and of

@@ -112,6 +112,70 @@ class _Peer:
     since_wall_s: float = field(default_factory=time.monotonic)
 
 
+class Grid:
+    """The rig's periodic ticks in virtual time: the drives' and the plant's, on one grid.
+
+    Its instants are ``k * tick_s`` for whole ``k`` (each computed from its ``k``, never
+    summed), so that the drives and the plant share them exactly and, at each, run in
+    the order they subscribed (the drives, then the plant: a truth row at an instant
+    carries the speed commands the drives gave there). The selector runs them itself,
+    one instant after another while nothing else is due (docs/virtual-time.md "Batched
+    ticks"), instead of waking an asyncio task per subscriber per instant.
+    """
+
+    def __init__(self, tick_s: float) -> None:
+        if not tick_s > 0.0:
+            raise VirtualTimeError(f"a grid needs a tick > 0 s, got {tick_s}")
+        self.tick_s = tick_s
+        self.next_k = 0
+        self._subscribers: list[tuple[Callable[[], None], Callable[[BaseException], None]]] = []
+        self._waiters: list[asyncio.Future[float]] = []
+
+    def __bool__(self) -> bool:
+        return bool(self._subscribers or self._waiters)
+
+    def at_s(self, k: int) -> float:
+        return k * self.tick_s
+
+    def subscribe(
+        self, tick: Callable[[], None], *, on_error: Callable[[BaseException], None]
+    ) -> None:
+        """Call ``tick`` at every grid instant from the next one on, after those that
+        subscribed before; an exception it raises unsubscribes it and goes to ``on_error``."""
+        self._subscribers.append((tick, on_error))
+
+    def unsubscribe(self, tick: Callable[[], None]) -> None:
+        self._subscribers = [s for s in self._subscribers if s[0] != tick]
+
+    def next_instant(self) -> asyncio.Future[float]:
+        """A future of the next grid instant, done once every subscriber has ticked there."""
+        future = asyncio.get_running_loop().create_future()
+        self._waiters.append(future)
+        return future
+
+    def align(self, now_s: float) -> None:
+        """The next instant is the first grid instant after ``now_s``."""
+        k = math.floor(now_s / self.tick_s)
+        while self.at_s(k) <= now_s:
+            k += 1
+        self.next_k = max(self.next_k, k)
+
+    def run(self, now_s: float) -> None:
+        """Tick every subscriber at ``now_s`` (the instant of ``next_k``), then wake the
+        waiters."""
+        self.next_k += 1
+        for tick, on_error in list(self._subscribers):
+            try:
+                tick()
+            except Exception as exc:  # the subscriber's owner re-raises it where it waits
+                self.unsubscribe(tick)
+                on_error(exc)
+        waiters, self._waiters = self._waiters, []
+        for future in waiters:
+            if not future.done():
+                future.set_result(now_s)
+
+
 class TimeMaster:
     """The virtual clock and the time service (one external participant: the controller).
 
@@ -131,6 +195,15 @@ class TimeMaster:
         self._holds: list[str] = []
         self._server: asyncio.Server | None = None
         self.port = 0
+        self.grid: Grid | None = None
+
+    def make_grid(self, tick_s: float) -> Grid:
+        """The rig's tick grid (one per run), its first instant after now."""
+        if self.grid is not None:
+            raise VirtualTimeError("the grid exists already")
+        self.grid = Grid(tick_s)
+        self.grid.align(self.now_s)
+        return self.grid
 
     # ---- set-up by the runner
 
@@ -277,9 +350,10 @@ class TimeMaster:
             return True
         return False
 
-    def next_instant(self, timer_in_s: float | None) -> float:
-        """The earliest pending instant: the loop's next timer or the controller's wake."""
-        at_s = math.inf if timer_in_s is None else self.now_s + timer_in_s
+    def next_instant(self, timer_at_s: float | None) -> float:
+        """The earliest pending instant: the loop's next timer (``timer_at_s``) or the
+        controller's wake (the grid's instants are the selector's to compare)."""
+        at_s = math.inf if timer_at_s is None else timer_at_s
         peer = self.peer
         if peer is not None and peer.state is PeerState.WAITING:
             at_s = min(at_s, peer.until_s)
@@ -312,6 +386,7 @@ class _VirtualSelector(selectors.BaseSelector):
     def __init__(self, master: TimeMaster) -> None:
         self._inner = selectors.DefaultSelector()
         self._master = master
+        self.loop: asyncio.AbstractEventLoop | None = None  # set by the loop it serves
 
     def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._inner.register(fileobj, events, data)
@@ -333,13 +408,30 @@ class _VirtualSelector(selectors.BaseSelector):
         if events or timeout == 0:
             return events
         master = self._master
+        timer_at_s = None if timeout is None else master.now_s + timeout
         started_wall_s = time.monotonic()
         while True:
             blocker = master.blocker()
             if blocker is None:
                 if master.act():
                     return self._inner.select(0)
-                at_s = master.next_instant(timeout)
+                at_s = master.next_instant(timer_at_s)
+                grid = master.grid
+                if grid:
+                    assert grid is not None
+                    grid_at_s = grid.at_s(grid.next_k)
+                    if grid_at_s <= at_s:
+                        # a grid instant before anything else (at a tie, before the
+                        # loop's timers and the controller's grant): tick it here and
+                        # go on to the next one while nothing else became due
+                        master.now_s = grid_at_s
+                        master.instants += 1
+                        grid.run(grid_at_s)
+                        timer_at_s = self._next_timer_at_s()
+                        if timer_at_s is not None and timer_at_s <= grid_at_s:
+                            return []  # the ticks made work for the loop at this instant
+                        started_wall_s = time.monotonic()
+                        continue
                 if at_s < math.inf:
                     if at_s > master.now_s:
                         master.now_s = at_s
@@ -352,12 +444,27 @@ class _VirtualSelector(selectors.BaseSelector):
             if master.stalled(blocker, time.monotonic() - started_wall_s):
                 return []
 
+    def _next_timer_at_s(self) -> float | None:
+        """When the loop has work next: now if a callback is ready, else its earliest
+        timer (a cancelled one counts: the loop then only drops it). The loop's
+        ``_ready`` and ``_scheduled`` are private to asyncio; this is the one place
+        that reads them, so that the grid's ticks, which may schedule work, hand over
+        to the loop at once."""
+        loop = self.loop
+        assert loop is not None
+        if loop._ready:  # type: ignore[attr-defined]
+            return self._master.now_s
+        scheduled = loop._scheduled  # type: ignore[attr-defined]
+        return float(scheduled[0].when()) if scheduled else None
+
 
 class VirtualEventLoop(asyncio.SelectorEventLoop):
     """An asyncio loop on the master's virtual clock."""
 
     def __init__(self, master: TimeMaster) -> None:
-        super().__init__(selector=_VirtualSelector(master))
+        selector = _VirtualSelector(master)
+        super().__init__(selector=selector)
+        selector.loop = self
         self.master = master
 
     def time(self) -> float:

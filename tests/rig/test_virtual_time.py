@@ -215,3 +215,98 @@ def test_wall_timeout_runs_on_the_wall_clock() -> None:
         return time.monotonic() - started
 
     assert 0.15 <= run_virtual(main) < 2.0
+
+
+# ---- the grid: the drives' and the plant's ticks, run by the selector
+
+
+def test_grid_instants_are_whole_multiples_of_the_tick_and_never_drift() -> None:
+    async def main(master: TimeMaster) -> list[float]:
+        grid = master.make_grid(0.002)
+        seen: list[float] = []
+        grid.subscribe(lambda: seen.append(master.now_s), on_error=pytest.fail)
+        await asyncio.sleep(20.0)  # 10,000 ticks
+        return seen
+
+    seen = run_virtual(main)
+    assert len(seen) == 10_000
+    # each instant is k * tick computed from k, not a running sum (which drifts by
+    # ulps: 0.002 added 10,000 times is not 20.0)
+    assert seen == [k * 0.002 for k in range(1, 10_001)]
+    running = 0.0
+    for _ in range(10_000):
+        running += 0.002
+    assert running != seen[-1]
+
+
+def test_at_an_instant_the_grid_ticks_in_subscription_order_before_timers() -> None:
+    async def main(master: TimeMaster) -> list[tuple[str, float]]:
+        loop = asyncio.get_running_loop()
+        grid = master.make_grid(0.002)
+        order: list[tuple[str, float]] = []
+        grid.subscribe(lambda: order.append(("drives", master.now_s)), on_error=pytest.fail)
+        grid.subscribe(lambda: order.append(("plant", master.now_s)), on_error=pytest.fail)
+        # a timer exactly on the third instant, and one between two instants
+        loop.call_at(3 * 0.002, lambda: order.append(("timer", loop.time())))
+        loop.call_at(0.0071, lambda: order.append(("between", loop.time())))
+        await asyncio.sleep(0.0081)
+        return order
+
+    order = run_virtual(main)
+    assert order == [
+        ("drives", 0.002),
+        ("plant", 0.002),
+        ("drives", 0.004),
+        ("plant", 0.004),
+        ("drives", 0.006),
+        ("plant", 0.006),
+        ("timer", 0.006),  # the rig's timers at a grid instant run after its ticks
+        ("between", 0.0071),  # the ticks stop at a timer and go on after it
+        ("drives", 0.008),
+        ("plant", 0.008),
+    ]
+
+
+def test_a_tick_that_schedules_work_hands_over_to_the_loop_at_its_instant() -> None:
+    async def main(master: TimeMaster) -> list[tuple[str, float]]:
+        loop = asyncio.get_running_loop()
+        grid = master.make_grid(0.002)
+        order: list[tuple[str, float]] = []
+
+        def tick() -> None:
+            order.append(("tick", master.now_s))
+            if len(order) == 1:  # a frame for someone: its handler runs before the next tick
+                loop.call_soon(lambda: order.append(("soon", loop.time())))
+                loop.call_later(0.0005, lambda: order.append(("later", loop.time())))
+
+        grid.subscribe(tick, on_error=pytest.fail)
+        await asyncio.sleep(0.005)
+        return order
+
+    assert run_virtual(main) == [
+        ("tick", 0.002),
+        ("soon", 0.002),
+        ("later", 0.0025),
+        ("tick", 0.004),
+    ]
+
+
+def test_a_failing_tick_is_unsubscribed_and_reported_and_the_others_go_on() -> None:
+    async def main(master: TimeMaster) -> tuple[list[BaseException], int, float]:
+        grid = master.make_grid(0.002)
+        errors: list[BaseException] = []
+        ticks = [0]
+
+        def failing() -> None:
+            raise RuntimeError("plant port broke")
+
+        grid.subscribe(failing, on_error=errors.append)
+        grid.subscribe(lambda: ticks.__setitem__(0, ticks[0] + 1), on_error=pytest.fail)
+        at_s = await grid.next_instant()
+        await asyncio.sleep(0.0099)
+        return errors, ticks[0], at_s
+
+    errors, ticks, first_s = run_virtual(main)
+    assert [str(e) for e in errors] == ["plant port broke"]  # once: then unsubscribed
+    assert ticks == 5
+    assert first_s == 0.002
