@@ -20,7 +20,7 @@ import canopen
 from common.clock import Clock
 from emulators.canbus.cia402_drive import Cia402Drive
 from emulators.canbus.cia402_state_machine import DriveError
-from emulators.canbus.hub import CanHub
+from emulators.canbus.hub import CanHub, LocalBus
 
 log = logging.getLogger(__name__)
 
@@ -205,6 +205,14 @@ class _CountingNetwork(canopen.Network):
         self.path = path
 
     def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+        bus = self.bus
+        if isinstance(bus, LocalBus) and self.path is None and not remote:
+            # joined in process (virtual time): straight onto the hub, without the
+            # can.Message canopen would make and the hub take apart again (and with no
+            # notifier there is no reader thread whose error canopen's check() reports)
+            bus.send_data(can_id, bytes(data))
+            self.frames_sent += 1
+            return
         if self.path is None or remote:
             super().send_message(can_id, data, remote)
             self.frames_sent += 1

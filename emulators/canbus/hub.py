@@ -387,6 +387,16 @@ class LocalBus(can.BusABC):
             raise can.CanOperationError(f"{self._client.name}: the hub is closed")
         self._hub.receive_local(self._client, msg)
 
+    def send_data(self, can_id: int, data: bytes) -> None:
+        """A data frame with an 11- or 29-bit id (by its value, as canopen chooses), put
+        on the hub without making a ``can.Message`` (what :meth:`send` does with one)."""
+        if self._client.closed:
+            raise can.CanOperationError(f"{self._client.name}: the hub is closed")
+        hub = self._hub
+        hub._on_frame(
+            self._client, can_id=can_id, extended=can_id > 0x7FF, data=data, now_s=hub.clock.now_s()
+        )
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         del timeout
         return None, False  # frames come through the callback, not recv

@@ -361,6 +361,7 @@ class _Run:
         stack.callback(trace.close)
         can_asc = self._can_recorder()
         stack.callback(can_asc.close)
+        stack.callback(self._drain_records)  # before the files above close
         self._can_asc = can_asc
         self.plant = Plant(
             fmu_path, parameters=dict(self.plan.plant_parameters), inputs=self.plan.scenario.inputs
@@ -445,8 +446,14 @@ class _Run:
             stack.push_async_callback(self.hub.close)
         else:
             stack.callback(self.attached.close)
-        bus.add_tap(can_asc)
-        bus.add_tap(self.taps.can_frame)
+        if self.master is None:
+            bus.add_tap(can_asc)
+            bus.add_tap(self.taps.can_frame)
+        else:
+            # virtual time: the records are written while the controller computes
+            later = self.master.idle_work.put
+            bus.add_tap(lambda frame: later(can_asc, frame))
+            bus.add_tap(lambda frame: later(self.taps.can_frame, frame))
         bus.add_tap(self._truth_at_drum_frame)
 
     def _can_recorder(self) -> CanRecorder | BlfRecorder:
@@ -677,6 +684,7 @@ class _Run:
     async def _hold(self, show: Progress, phase: str) -> None:
         self.feed_now()
         show.show(plant_time_s=0.0, phase=phase)
+        self._drain_records()
         self.taps.flush()
         await asyncio.sleep(0.01)
 
@@ -805,6 +813,11 @@ class _Run:
             done.add_done_callback(finished)
         return done
 
+    def _drain_records(self) -> None:
+        """Write the records still queued for the controller's turns (virtual time)."""
+        if self.master is not None:
+            self.master.idle_work.drain()
+
     def _cpu_s(self) -> dict[str, float]:
         """CPU seconds (user + system) so far of the rig process (every thread) and of
         the controller process (from /proc; absent where it cannot be read)."""
@@ -820,8 +833,14 @@ class _Run:
 
     def _on_row(self, row: dict[str, Value]) -> None:
         plant_time_s = float(row["plant_time_s"])
-        self._trace.append(row)
+        if self.master is None:
+            self._trace.append(row)
+        else:
+            # a row of its own (LockedPlant makes one per row), written while the
+            # controller computes, as the frames' records are
+            self.master.idle_work.put(self._trace.append, row)
         if plant_time_s >= self._next_flush_s:
+            self._drain_records()
             self.taps.flush()
             self._next_flush_s = plant_time_s + FLUSH_EVERY_S
         self.gateway.feed(

@@ -17,6 +17,7 @@ imports no device model.
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import json
 import logging
@@ -176,6 +177,49 @@ class Grid:
                 future.set_result(now_s)
 
 
+class IdleWork:
+    """Work nobody waits for during a run (its records: can.asc, can.jsonl, the truth
+    rows), done while the rig would otherwise wait for the controller.
+
+    In virtual time the rig and the controller take turns: while the controller
+    computes, the rig's loop waits. Work put here runs then, a few items at a time
+    (the selector looks for the controller's next message between them), in the order
+    it was put; :meth:`drain` does the rest at once (before a flush of the files, and
+    before they close). Each item is a call and its one argument; what the call writes
+    is the same whenever it runs, so the files are those of calling it at once.
+    """
+
+    CHUNK = 8
+    """Items per turn: a few tens of microseconds, so a message from the controller
+    waits little longer for the rig than with nothing queued."""
+
+    def __init__(self) -> None:
+        self._queue: collections.deque[tuple[Callable[[Any], object], Any]] = collections.deque()
+        self.done_idle = 0  # items run while the rig waited (the rest by drain)
+
+    def __len__(self) -> int:
+        return len(self._queue)
+
+    def put(self, call: Callable[[Any], object], argument: Any) -> None:
+        self._queue.append((call, argument))
+
+    def run_some(self) -> bool:
+        """Run up to :attr:`CHUNK` items; True if more remain."""
+        queue = self._queue
+        for _ in range(min(self.CHUNK, len(queue))):
+            call, argument = queue.popleft()
+            call(argument)
+            self.done_idle += 1
+        return bool(queue)
+
+    def drain(self) -> None:
+        """Run every item now."""
+        queue = self._queue
+        while queue:
+            call, argument = queue.popleft()
+            call(argument)
+
+
 class TimeMaster:
     """The virtual clock and the time service (one external participant: the controller).
 
@@ -196,6 +240,7 @@ class TimeMaster:
         self._server: asyncio.Server | None = None
         self.port = 0
         self.grid: Grid | None = None
+        self.idle_work = IdleWork()
 
     def make_grid(self, tick_s: float) -> Grid:
         """The rig's tick grid (one per run), its first instant after now."""
@@ -438,6 +483,15 @@ class _VirtualSelector(selectors.BaseSelector):
                         master.instants += 1
                     return []
                 blocker = NOTHING_SCHEDULED  # only a thread or a process can wake us
+            # someone else runs (the controller computes): the rig's deferred work now
+            idle_work = master.idle_work
+            while idle_work:
+                more = idle_work.run_some()
+                events = self._inner.select(0)
+                if events:
+                    return events
+                if not more:
+                    break
             events = self._inner.select(WALL_POLL_S)
             if events:
                 return events
