@@ -107,6 +107,10 @@ SDO_POLL_S = 0.0005
 """How often (clock s) an SDO request looks for its response."""
 STATE_POLL_S = 0.001
 """How often (clock s) a wait for a TPDO1 or a CiA 402 state looks at the statusword."""
+
+NOTIFIER_CYCLE_S = 0.1
+"""The longest single read (wall s) of python-can's notifier thread on the bus: how
+long closing the bus may wait for that thread to see it should stop."""
 MAX_WALK_STEPS = 8
 """CiA 402 states a walk to OPERATION ENABLED may pass (FAULT to it is five)."""
 
@@ -447,6 +451,9 @@ class DriveBus:
         if cfg.bitrate is not None:
             kwargs["bitrate"] = cfg.bitrate
         network = canopen.Network()
+        # canopen's notifier reads the bus with a 1 s timeout, and its disconnect joins
+        # that thread: every shutdown waited up to a second for a read to time out
+        network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         try:
             network.connect(interface=cfg.interface, channel=cfg.channel, **kwargs)
         except (can.CanError, OSError, ValueError, TypeError) as exc:

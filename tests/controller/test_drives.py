@@ -464,3 +464,17 @@ def test_an_sdo_abort_is_raised_as_canopen_does(bench: Bench) -> None:
         node.sdo.upload(0x2345, 0)  # not in the drive's dictionary
     assert info.value.code == 0x0602_0000  # "object does not exist" (CiA 301)
     assert node.sdo.upload(0x6060, 0) == bytes([3])  # and the next request goes through
+
+
+def test_closing_the_bus_does_not_wait_for_the_notifiers_read_to_time_out(bench: Bench) -> None:
+    # canopen's notifier reads with a 1 s timeout by default and its disconnect joins
+    # the reader thread: a quiet bus then took up to 1 s to close (every run's stop)
+    network = bench.bus._network
+    assert network is not None
+    assert network.notifier is not None
+    assert network.NOTIFIER_CYCLE <= 0.1
+    time.sleep(0.3)  # the bus is quiet: the reader sits in a read
+    started = time.monotonic()
+    bench.bus.close()
+    # 0.1 s read cycle; 0.5 s leaves room for a loaded machine's scheduling
+    assert time.monotonic() - started < 0.5
