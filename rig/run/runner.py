@@ -94,7 +94,10 @@ HUNG_CONTROLLER_STOP_TIMEOUT_S = 1.0  # a controller that stopped asking for tim
 TICK_S = 0.002
 # How often the ticker pushes the recorded lines to the OS: a run killed at any
 # instant loses at most this much of its interface record (a flush per line cost a
-# system call per CAN frame, some 3,000 a second).
+# system call per CAN frame, some 3,000 a second). In virtual time the period is of
+# wall time (a crash happens in wall time; 0.05 s of plant time passes in a few
+# milliseconds there, and each flush first writes the records queued for the
+# controller's turns, rig.run.virtual_time.IdleWork).
 FLUSH_EVERY_S = 0.05
 ANALOG = tuple(s.fmu_variable for s in SIGNALS)
 DEFAULT_CAN_BITRATE = 500_000  # the wire model's rate when neither scenario nor config sets one
@@ -839,10 +842,11 @@ class _Run:
             # a row of its own (LockedPlant makes one per row), written while the
             # controller computes, as the frames' records are
             self.master.idle_work.put(self._trace.append, row)
-        if plant_time_s >= self._next_flush_s:
+        flush_clock_s = plant_time_s if self.master is None else time.monotonic()
+        if flush_clock_s >= self._next_flush_s:
             self._drain_records()
             self.taps.flush()
-            self._next_flush_s = plant_time_s + FLUSH_EVERY_S
+            self._next_flush_s = flush_clock_s + FLUSH_EVERY_S
         self.gateway.feed(
             values={n: float(row[n]) for n in ANALOG},
             at_s=float(row["rig_time_s"]) + self.locked.origin_clock_s,

@@ -24,6 +24,8 @@ from rig.records.schema import (
     RunEvent,
 )
 
+_MODBUS_EVENT_FIELDS = dataclasses.fields(ModbusEvent)
+
 
 class InterfaceTaps:
     """Callbacks for the gateway server, the gateway's outputs, the CAN hub and the fault
@@ -42,7 +44,9 @@ class InterfaceTaps:
         self.observers: list[Callable[[ModbusRecord], None]] = []
 
     def modbus_event(self, event: ModbusEvent) -> None:
-        fields = dataclasses.asdict(event)
+        # shallow: its fields are numbers, strings and tuples of ints (asdict would copy
+        # each tuple element by element, a tenth of a Modbus request's handling)
+        fields = {f.name: getattr(event, f.name) for f in _MODBUS_EVENT_FIELDS}
         fields.pop("at_s")
         for key in ("values", "written"):
             if fields[key] is not None:
