@@ -164,6 +164,8 @@ class Bl20Gateway:
                 self.modules[slot.slot] = self._do_module(slot)
         self.wiring = Wiring(channels=wiring_keys)
         self._plant_values: dict[ChannelKey, float] = {}
+        # what _apply_wire last put on each channel's module input (see feed)
+        self._on_wire: dict[ChannelKey, float] = {}
         self._fed = False
         # Packed image layout: word-oriented input modules first, then digital inputs
         # (none of the supported modules has any), then status copy and group diagnostics.
@@ -249,12 +251,19 @@ class Bl20Gateway:
         has been powered with these inputs for long).
         """
         self.advance_to(at_s)
+        on_wire = self._on_wire
+        faulted = self.wiring.faulted
         for name, value in values.items():
             key = self._signal_channels.get(name)
             if key is None:
                 if name in PLANT_SIGNALS:
                     continue
                 raise GatewayError(f"unknown plant signal {name!r}")
+            if on_wire.get(key) == value and key not in faulted:
+                # the module's input holds this value already and no fault acts on it:
+                # setting it again would change nothing (every module is at at_s now),
+                # and most signals hold still between one 2 ms feed and the next
+                continue
             self._plant_values[key] = value
             self._apply_wire(key=key, at_s=at_s)
         if not self._fed:
@@ -270,6 +279,7 @@ class Bl20Gateway:
         value = self._plant_values.get(key, 0.0)
         measured = self.wiring.apply(key=key, value=value, at_s=at_s)
         module.set_input(channel=key.channel, value=measured, at_s=max(at_s, self._now_s))
+        self._on_wire[key] = measured
 
     def advance_to(self, now_s: float) -> None:
         """Advance filters, conversions and the watchdog to ``now_s`` (s). Earlier instants

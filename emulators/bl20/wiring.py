@@ -21,7 +21,7 @@ and the fault's start instant, so a run is reproducible: the random faults take 
 from __future__ import annotations
 
 import bisect
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -184,6 +184,11 @@ class Wiring:
         else:
             self._faults.pop(key, None)
             self._states.pop(key, None)
+
+    @property
+    def faulted(self) -> Mapping[ChannelKey, tuple[WiringFault, ...]]:
+        """The channels with faults switched on (read-only view)."""
+        return self._faults
 
     def faults(self, key: ChannelKey) -> tuple[WiringFault, ...]:
         """The faults switched on for ``key`` (empty if none)."""

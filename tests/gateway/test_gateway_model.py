@@ -328,3 +328,55 @@ def test_diagnostic_bits_through_the_register_map(
     assert gw.read_registers(address=GROUP_DIAGNOSTICS, count=1) == [group]
     assert gw.read_registers(address=STATUS, count=1) == [status]
     assert gw.read_registers(address=0x0008, count=2) == [status, group]  # packed copies
+
+
+def test_a_fault_acts_at_every_feed_while_the_plant_value_holds_still() -> None:
+    # feed skips a channel whose value holds still; it must not skip one a fault acts on
+    from emulators.bl20.wiring import Drift, Noise, Stuck
+
+    gw = steady_gateway(at_s=0.0)
+    gw.set_wiring_faults(faults=[Noise(rms=1.0, seed=3)], signal="lah1_leading_mA", at_s=0.0)
+    seen = []
+    for k in range(1, 40):
+        gw.feed(values=STEADY_VALUES, at_s=k * 0.002)
+        seen.append(gw.measured_values(1)[0])
+    assert len(set(seen)) > 5  # a fresh noise sample converted again and again
+    # a drift is 0 at its start, so its first feed puts the plant's own value on the
+    # wire: the feeds after it must still apply it (2 mA/s over 1 s)
+    drifting = steady_gateway(at_s=0.0)
+    drifting.set_wiring_faults(faults=[Drift(rate_per_s=2.0)], signal="lah1_leading_mA", at_s=0.0)
+    for k in range(1, 501):
+        drifting.feed(values=STEADY_VALUES, at_s=k * 0.002)
+    drifting.advance_to(1.5)
+    assert drifting.measured_values(1)[0] == pytest.approx(12.0 + 2.0, abs=0.01)
+    # cleared: the channel measures the plant's 12 mA again (filter settling towards it)
+    gw.set_wiring_faults(faults=[], signal="lah1_leading_mA", at_s=0.08)
+    gw.feed(values=STEADY_VALUES, at_s=0.082)
+    gw.advance_to(1.0)
+    assert gw.measured_values(1)[0] == pytest.approx(STEADY_VALUES["lah1_leading_mA"])
+    # a stuck value holds while the plant moves; released, the plant's value shows
+    gw.set_wiring_faults(faults=[Stuck(value=20.0)], signal="lah1_leading_mA", at_s=1.0)
+    gw.feed(values={**STEADY_VALUES, "lah1_leading_mA": 4.0}, at_s=1.002)
+    gw.advance_to(2.0)
+    assert gw.measured_values(1)[0] == pytest.approx(20.0)
+    gw.set_wiring_faults(faults=[], signal="lah1_leading_mA", at_s=2.0)
+    gw.feed(values={**STEADY_VALUES, "lah1_leading_mA": 4.0}, at_s=2.002)
+    gw.advance_to(3.0)
+    assert gw.measured_values(1)[0] == pytest.approx(4.0)
+
+
+def test_feeding_a_held_value_again_changes_nothing() -> None:
+    gw = steady_gateway(at_s=0.0)
+    other = steady_gateway(at_s=0.0)
+    changed = {**STEADY_VALUES, "lah1_leading_mA": 16.0}
+    for k in range(1, 200):
+        at_s = k * 0.002
+        values = changed if 50 <= k < 120 else STEADY_VALUES
+        gw.feed(values=values, at_s=at_s)  # every 2 ms, most of them the same values
+        if k in (50, 120):
+            other.feed(values=values, at_s=at_s)  # only at the changes
+        other.advance_to(at_s)
+        assert gw.measured_values(1) == other.measured_values(1)
+        assert gw.read_registers(address=0x0000, count=8) == other.read_registers(
+            address=0x0000, count=8
+        )
