@@ -9,7 +9,9 @@ each go to out/scenarios/<time>/<name> (``--scenario-out`` to change).
   (``real_time/``: Example 3 with the margins of real time on this kind of host), which
   run in real time only; and :data:`REAL_TIME_SUBSET` in real time as well. They guard
   the real-time path; real-time runs need a core each for the rig and the controller,
-  so run them one at a time (``-p no:xdist``, as ci/check does);
+  so run them one at a time (``-p no:xdist``, as ci/check does: they carry the
+  ``realtime`` marker; the virtual-time runs, whose results no neighbour moves, run
+  two at a time there);
 - ``virtual`` or ``real``: every scenario in that mode.
 
 The test ids carry the mode: ``example3_singulation[virtual]``."""
@@ -85,9 +87,15 @@ class ScenarioFile(pytest.File):
                 + ([TimeMode.REAL] if plan.name in REAL_TIME_SUBSET else []),
             }[choice]
             for mode in modes:
-                yield ScenarioItem.from_parent(
+                item = ScenarioItem.from_parent(
                     self, name=f"{plan.name}[{mode.value}]", plan=plan.with_time(mode)
                 )
+                if mode is TimeMode.REAL:
+                    # judged on the wall clock: ci/check runs these one at a time, and
+                    # the virtual-time ones (deterministic, whatever runs beside them)
+                    # two at a time
+                    item.add_marker(pytest.mark.realtime)
+                yield item
 
 
 class ScenarioFailedError(AssertionError):

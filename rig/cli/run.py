@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import fnmatch
+import multiprocessing
 import sys
 from pathlib import Path
 from typing import Any
@@ -107,6 +109,14 @@ def register(subparsers: Any) -> None:
         help="only the scenarios whose name contains PATTERN, or matches it as a glob "
         "(e.g. -k modbus, -k 'drive_*'); the others are compiled, not run",
     )
+    fat.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="runs at a time, each in a process of its own (virtual time only: a "
+        "real-time run needs the machine's cores to itself); default 1",
+    )
     _add_run_options(fat)
     add_interface_options(fat)
     fat.set_defaults(func=run_suite)
@@ -188,20 +198,64 @@ def run_suite(args: argparse.Namespace) -> int:
     interfaces = checked(plans, args)
     if args.dry_run:
         return list_plans(plans)
+    jobs = int(getattr(args, "jobs", 1))
+    if not 1 <= jobs <= MAX_JOBS:
+        raise RigError(f"--jobs must be within 1..{MAX_JOBS}, got {jobs}")
+    if jobs > 1:
+        real = [p.name for p in plans if p.time is not TimeMode.VIRTUAL]
+        if real:
+            raise RigError(
+                f"--jobs {jobs} runs only virtual-time plans (--time virtual): a real-time "
+                f"run beside another measures its neighbour; real time here: {', '.join(real)}"
+            )
     args.out.mkdir(parents=True, exist_ok=True)
-    summaries: list[RunSummary] = []
-    for i, (plan, where) in enumerate(zip(plans, interfaces, strict=True), start=1):
-        print(f"[{i}/{len(plans)}] {plan.name}", file=sys.stderr)
-        outcome = execute(
-            plan, out=args.out / plan.name, progress=not args.no_progress, interfaces=where
-        )
-        print(format_table(outcome))
-        summaries.append(outcome.summary())
+    if jobs > 1:
+        summaries = _run_parallel(plans, out=args.out, jobs=jobs)
+    else:
+        summaries = []
+        for i, (plan, where) in enumerate(zip(plans, interfaces, strict=True), start=1):
+            print(f"[{i}/{len(plans)}] {plan.name}", file=sys.stderr)
+            outcome = execute(
+                plan, out=args.out / plan.name, progress=not args.no_progress, interfaces=where
+            )
+            print(format_table(outcome))
+            summaries.append(outcome.summary())
     write_junit(args.out / "junit.xml", summaries, suite=args.suite.name)
     report = write_suite_report(args.out, summaries)
     passed = sum(1 for s in summaries if s.passed)
     print(f"{passed} of {len(summaries)} scenarios passed; report: {report}")
     return 0 if passed == len(summaries) else 1
+
+
+MAX_JOBS = 32
+
+
+def _run_in_worker(plan: RunPlan, out: Path) -> tuple[str, RunSummary]:
+    """One run in a pool's process: its table (printed by the parent) and summary."""
+    outcome = execute(plan, out=out, progress=False)
+    return format_table(outcome), outcome.summary()
+
+
+def _run_parallel(plans: list[RunPlan], *, out: Path, jobs: int) -> list[RunSummary]:
+    """``jobs`` runs at a time, each in a fresh process ("spawn": the rig's loop and
+    threads are not forked); each table is printed as its run ends, the summaries come
+    back in the suite's order. Ctrl-C reaches the workers too (one process group): each
+    judges what its run recorded, and no run that has not started starts."""
+    spawn = multiprocessing.get_context("spawn")
+    done: dict[str, RunSummary] = {}
+    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool:
+        futures = {pool.submit(_run_in_worker, plan, out / plan.name): plan for plan in plans}
+        try:
+            for finished, future in enumerate(concurrent.futures.as_completed(futures), start=1):
+                plan = futures[future]
+                table, summary = future.result()
+                print(f"[{finished}/{len(plans)}] {plan.name}", file=sys.stderr)
+                print(table, flush=True)
+                done[plan.name] = summary
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+    return [done[plan.name] for plan in plans]
 
 
 def compile_suite(suite: Path) -> list[RunPlan]:

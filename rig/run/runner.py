@@ -694,10 +694,11 @@ class _Run:
     async def run(self, show: Progress) -> None:
         """Plant time 0 now; tick to ``duration_s`` unless the controller exits first.
 
-        In virtual time plant time 0 is the grid's next instant, after the drives ticked
-        there: from then on the plant ticks on the same grid, after the drives at each
-        instant (rig.run.virtual_time.Grid)."""
-        if self.grid is not None:
+        In virtual time plant time 0 is a grid instant after the drives ticked there:
+        this one if the settling ended on one (it ends on the 10 ms of its holds), else
+        the next; from then on the plant ticks on the same grid, after the drives at
+        each instant (rig.run.virtual_time.Grid)."""
+        if self.grid is not None and not self.grid.ticked_at(self.clock.now_s()):
             await self.grid.next_instant()
         self.locked.start()
         origin_clock_s = self.locked.origin_clock_s

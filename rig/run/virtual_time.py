@@ -148,6 +148,11 @@ class Grid:
     def unsubscribe(self, tick: Callable[[], None]) -> None:
         self._subscribers = [s for s in self._subscribers if s[0] != tick]
 
+    def ticked_at(self, now_s: float) -> bool:
+        """``now_s`` is a grid instant and its ticks have run (they run before the
+        loop's timers there)."""
+        return self.next_k > 0 and self.at_s(self.next_k - 1) == now_s
+
     def next_instant(self) -> asyncio.Future[float]:
         """A future of the next grid instant, done once every subscriber has ticked there."""
         future = asyncio.get_running_loop().create_future()
