@@ -60,7 +60,8 @@ FAT_DESCRIPTION = """\
 Run a suite: every scenario file (*.yaml, not _*.yaml) under SUITE, searched
 recursively. Every file is compiled before the first run, so that the errors of all
 of them show at once (exit 2). Each run's files go to OUT/<scenario name>/; the suite
-adds OUT/junit.xml and a summary OUT/report.html.
+adds OUT/junit.xml and a summary OUT/report.html. In virtual time, --jobs N runs N
+at a time (a run's results do not depend on what runs beside it).
 
 exit codes: 0 every run passed, 1 a run failed, 2 usage or a file that does not
 validate (nothing ran), 3 the rig itself broke, 130 interrupted."""

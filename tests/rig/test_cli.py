@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
@@ -372,3 +373,42 @@ def test_gateway_serves_the_default_station_without_station() -> None:
     result = hilrig("gateway", "--port", "0", "--duration-s", "0.3")
     assert result.returncode == 0, result.stderr
     assert re.search(r"station 'default' on 127\.0\.0\.1:\d+", result.stdout), result.stdout
+
+
+def test_fat_jobs_runs_virtual_plans_side_by_side_as_one_at_a_time_would(tmp_path: Path) -> None:
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    for name in ("jobs_a", "jobs_b", "jobs_c"):
+        smoke(suite, name, seed=1)
+    one, two = tmp_path / "one", tmp_path / "two"
+    serial = hilrig("fat", str(suite), "--out", str(one), "--time", "virtual", "--no-progress")
+    assert serial.returncode == 0, serial.stdout + serial.stderr
+    side = hilrig(
+        "fat", str(suite), "--out", str(two), "--time", "virtual", "--jobs", "2", "--no-progress"
+    )
+    assert side.returncode == 0, side.stdout + side.stderr
+    assert "3 of 3 scenarios passed" in side.stdout
+    for name in ("jobs_a", "jobs_b", "jobs_c"):
+        # virtual time: the same metrics whatever ran beside the run
+        a = json.loads((one / name / "metrics.json").read_text())
+        b = json.loads((two / name / "metrics.json").read_text())
+        for doc in (a, b):
+            doc.pop("provenance")
+            doc.pop("plant_time_origin")
+        assert a == b
+    junit = ET.parse(two / "junit.xml").getroot()
+    assert [c.get("name") for c in junit.iter("testcase")] == ["jobs_a", "jobs_b", "jobs_c"]
+
+
+def test_fat_jobs_refuses_real_time_and_a_bad_count(tmp_path: Path) -> None:
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    smoke(suite, "jobs_real", seed=1)
+    real = hilrig("fat", str(suite), "--out", str(tmp_path / "o"), "--time", "real", "--jobs", "2")
+    assert real.returncode == 2, real.stdout + real.stderr
+    assert "--jobs 2 runs only virtual-time plans" in real.stderr
+    assert "jobs_real" in real.stderr
+    zero = hilrig("fat", str(suite), "--out", str(tmp_path / "o"), "--jobs", "0")
+    assert zero.returncode == 2
+    assert "--jobs must be within 1..32" in zero.stderr
+    assert not (tmp_path / "o" / "junit.xml").exists()  # nothing ran
