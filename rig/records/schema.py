@@ -22,7 +22,7 @@ import json
 import math
 import shutil
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import IO, Any, ClassVar
 
@@ -81,7 +81,14 @@ class ModbusRecord:
         return self.is_request and self.function_code in WRITE_FUNCTION_CODES
 
     def to_json(self) -> dict[str, Any]:
-        return {k: v for k, v in _plain(self).items() if v is not None and v != ""}
+        # its fields are numbers, strings and tuples of ints: read them one level deep
+        # (asdict copies each tuple element by element, a Modbus record's whole cost)
+        doc: dict[str, Any] = {}
+        for f in _MODBUS_RECORD_FIELDS:
+            value = getattr(self, f.name)
+            if value is not None and value != "":
+                doc[f.name] = list(value) if isinstance(value, tuple) else value
+        return doc
 
     @classmethod
     def from_json(cls, doc: dict[str, Any]) -> ModbusRecord:
@@ -90,6 +97,9 @@ class ModbusRecord:
             if doc.get(key) is not None:
                 doc[key] = tuple(doc[key])
         return cls(**doc)
+
+
+_MODBUS_RECORD_FIELDS = fields(ModbusRecord)
 
 
 @dataclass(frozen=True, kw_only=True)

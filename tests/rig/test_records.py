@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
 import pytest
 
-from rig.records.schema import CanRecord
+from rig.records.schema import CanRecord, ModbusRecord
 
 
 @pytest.mark.parametrize(
@@ -34,3 +35,51 @@ def test_can_line_over_many_instants() -> None:
         t += 0.000222 if k % 3 else 0.002
         record = CanRecord(clock_s=t, can_id=0x180 + k % 4, data=bytes([k % 256]), sender="d")
         assert record.to_line() == json.dumps(record.to_json(), separators=(",", ":"))
+
+
+def _modbus_doc_by_asdict(record: ModbusRecord) -> dict[str, object]:
+    """What ModbusRecord.to_json gave before it read its fields itself."""
+    doc = dataclasses.asdict(record)
+    for key, value in doc.items():
+        if isinstance(value, tuple):
+            doc[key] = list(value)
+    return {k: v for k, v in doc.items() if v is not None and v != ""}
+
+
+@pytest.mark.parametrize(
+    "record",
+    [
+        ModbusRecord(clock_s=0.154, kind="connect", client="127.0.0.1:3", answered_clock_s=0.154),
+        ModbusRecord(
+            clock_s=1.0,
+            kind="request",
+            client="c",
+            transaction_id=7,
+            unit_id=1,
+            function_code=3,
+            address=0,
+            count=3,
+            values=(0, 65535, 12),
+            response="ok",
+            answered_clock_s=1.001,
+        ),
+        ModbusRecord(
+            clock_s=2.0,
+            kind="request",
+            client="c",
+            function_code=23,
+            address=0,
+            count=2,
+            values=(),
+            write_address=0x0800,
+            written=(1,),
+            response="exception",
+            exception_code=2,
+            detail="illegal address",
+            answered_clock_s=2.001,
+        ),
+    ],
+)
+def test_modbus_document_is_that_of_its_fields(record: ModbusRecord) -> None:
+    assert record.to_json() == _modbus_doc_by_asdict(record)
+    assert ModbusRecord.from_json(record.to_json()) == record
