@@ -280,10 +280,17 @@ class TimeMode(enum.StrEnum):
 
 class VirtualTimeSpec(StrictModel):
     """The wire's latencies modelled in virtual time (docs/virtual-time.md gives the
-    source of each default). ``can_bitrate`` None: the controller's configured bit rate."""
+    source of each default). ``can_bitrate`` None: the controller's configured bit rate.
+
+    ``origin_delay_ticks``: plant time 0 this many 2 ms ticks later than the instant
+    the settling ends on. Virtual time runs one phase of the controller's polls against
+    the plant; this moves it (0..19 cover a 40 ms poll period), so that a campaign can
+    sweep it and show whether a verdict holds at every phase (docs/virtual-time.md,
+    "One phase per run")."""
 
     gateway_response_time_s: NonNegative = 0.001
     can_bitrate: Annotated[int, Field(gt=0)] | None = None
+    origin_delay_ticks: Annotated[int, Field(ge=0, le=10_000)] = 0
 
 
 class Scenario(StrictModel):

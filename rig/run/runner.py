@@ -696,10 +696,14 @@ class _Run:
 
         In virtual time plant time 0 is a grid instant after the drives ticked there:
         this one if the settling ended on one (it ends on the 10 ms of its holds), else
-        the next; from then on the plant ticks on the same grid, after the drives at
-        each instant (rig.run.virtual_time.Grid)."""
-        if self.grid is not None and not self.grid.ticked_at(self.clock.now_s()):
-            await self.grid.next_instant()
+        the next, then ``virtual_time.origin_delay_ticks`` ticks later; from then on the
+        plant ticks on the same grid, after the drives at each instant
+        (rig.run.virtual_time.Grid)."""
+        if self.grid is not None:
+            if not self.grid.ticked_at(self.clock.now_s()):
+                await self.grid.next_instant()
+            for _ in range(self.plan.scenario.virtual_time.origin_delay_ticks):
+                await self.grid.next_instant()
         self.locked.start()
         origin_clock_s = self.locked.origin_clock_s
         self.info.state = "running"

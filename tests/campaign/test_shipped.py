@@ -69,3 +69,18 @@ def test_faults_monte_carlo_runs_and_passes(tmp_path: Path) -> None:
             for m in e["measurements"]
             if m["name"] == "latency"
         )
+
+
+def test_poll_phase_sweeps_every_phase_of_a_poll_for_each_scenario() -> None:
+    compiled = compile_campaign(CAMPAIGNS / "poll_phase.yaml")
+    bases = {r.base for r in compiled.runs}
+    assert len(bases) >= 3
+    assert all(r.plan.time is TimeMode.VIRTUAL for r in compiled.runs)
+    for base in bases:
+        runs = [r for r in compiled.runs if r.base == base]
+        ticks = sorted(r.plan.scenario.virtual_time.origin_delay_ticks for r in runs)
+        # 20 ticks of 2 ms: one 40 ms poll period of the controller, every phase once
+        assert ticks == list(range(20))
+        assert all(
+            r.plan.scenario.virtual_time.origin_delay_ticks == r.params["phase_ticks"] for r in runs
+        )

@@ -122,3 +122,28 @@ def test_the_command_line_chooses_virtual_time_and_run_json_says_so(tmp_path: Pa
     assert info["virtual_time"]["grants"] > 100  # the controller took its time from the rig
     config = yaml.safe_load((out / "controller.yaml").read_text())
     assert config["clock"]["kind"] == "served"
+
+
+def test_origin_delay_ticks_moves_plant_time_0_against_the_controllers_polls(
+    tmp_path: Path,
+) -> None:
+    smoke = yaml.safe_load((REPO / "tests" / "rig" / "data" / "smoke.yaml").read_text())
+    smoke["duration_s"] = 1.0
+    origins, first_polls = [], []
+    for ticks in (0, 3):
+        smoke["virtual_time"] = {"origin_delay_ticks": ticks}
+        path = tmp_path / f"smoke_{ticks}.yaml"
+        path.write_text(yaml.safe_dump(smoke))
+        out = tmp_path / f"run_{ticks}"
+        run_plan_blocking(load_plan(path).with_time(TimeMode.VIRTUAL), out=out, progress=False)
+        origin_s = json.loads((out / "run.json").read_text())["origin_clock_s"]
+        origins.append(origin_s)
+        polls = [
+            json.loads(line)["clock_s"]
+            for line in (out / "modbus.jsonl").read_text().splitlines()
+            if json.loads(line).get("function_code") in (3, 4)
+        ]
+        first_polls.append(min(p for p in polls if p >= origin_s) - origin_s)
+    assert origins[1] - origins[0] == pytest.approx(3 * 0.002, abs=1e-12)
+    # the polls keep their schedule: in plant time they come 6 ms earlier (modulo a poll)
+    assert (first_polls[0] - first_polls[1]) % 0.04 == pytest.approx(0.006, abs=1e-9)
