@@ -765,6 +765,8 @@ class _Run:
             self.info.virtual_time = {
                 "grants": self.master.grants,
                 "instants": self.master.instants,
+                # records written in the controller's turns (the rest before a flush)
+                "records_in_controller_turns": self.master.idle_work.done_idle,
             }
         self.info.health = self.locked.health.summary()
         self.info.drive_tick_overruns = self._drives_host.tick_overruns

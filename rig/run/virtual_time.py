@@ -120,8 +120,9 @@ class Grid:
     summed), so that the drives and the plant share them exactly and, at each, run in
     the order they subscribed (the drives, then the plant: a truth row at an instant
     carries the speed commands the drives gave there). The selector runs them itself,
-    one instant after another while nothing else is due (docs/virtual-time.md "Batched
-    ticks"), instead of waking an asyncio task per subscriber per instant.
+    one instant after another while nothing else is due (docs/virtual-time.md, "The
+    rules the rig keeps", 7), instead of waking an asyncio task per subscriber per
+    instant.
     """
 
     def __init__(self, tick_s: float) -> None:
