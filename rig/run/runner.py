@@ -403,6 +403,17 @@ class _Run:
         stack.push_async_callback(self.server.stop)
         port = _PlantPort(self.locked)
         self._port = port
+        self._drives_host = await self._start_drives(stack, port)
+        self.host_load = BusyProcesses(share_cpu_with=self._controller_pid)
+        stack.callback(self.host_load.close)
+        self.faults = self._fault_scheduler(port, {d.config.node_id: d for d in self.drives})
+        self._trace = trace
+        await self._start_controller(stack, command)
+
+    async def _start_drives(self, stack: contextlib.AsyncExitStack, port: _PlantPort) -> DriveHost:
+        """The three drives on the run's bus; in virtual time joined to the hub in this
+        process (no socket, no thread) and ticked on the master's grid, the plant after
+        them at each instant."""
         self.drives = build_rig_drives(plant=port, clock=self.clock)
         drives_host = DriveHost(
             bus_url=self.hub.url if self.attached is None else self.attached,
@@ -410,9 +421,7 @@ class _Run:
             clock=self.clock,
             tick_s=TICK_S,
             path=self.attached,
-            # virtual time: the drives join the hub in this process (no socket, no thread)
             local=self.hub if self.master is not None else None,
-            # and tick on the master's grid, the plant after them at each instant
             ticked_by_owner=self.master is not None,
         )
         await drives_host.start()
@@ -421,14 +430,8 @@ class _Run:
             self.grid = self.master.make_grid(TICK_S)
             self.grid.subscribe(drives_host.tick, on_error=drives_host.tick_failed)
             stack.callback(self.grid.unsubscribe, drives_host.tick)
-        if self.master is not None:
             self.master.wires = _RunWires(hub=self.hub, drives=drives_host, server=self.server)
-        self.host_load = BusyProcesses(share_cpu_with=self._controller_pid)
-        stack.callback(self.host_load.close)
-        self.faults = self._fault_scheduler(port, {d.config.node_id: d for d in self.drives})
-        self._trace = trace
-        self._drives_host = drives_host
-        await self._start_controller(stack, command)
+        return drives_host
 
     async def _start_bus(
         self, stack: contextlib.AsyncExitStack, can_asc: CanRecorder | BlfRecorder
@@ -700,10 +703,7 @@ class _Run:
         plant ticks on the same grid, after the drives at each instant
         (rig.run.virtual_time.Grid)."""
         if self.grid is not None:
-            if not self.grid.ticked_at(self.clock.now_s()):
-                await self.grid.next_instant()
-            for _ in range(self.plan.scenario.virtual_time.origin_delay_ticks):
-                await self.grid.next_instant()
+            await self._to_origin_instant(self.grid)
         self.locked.start()
         origin_clock_s = self.locked.origin_clock_s
         self.info.state = "running"
@@ -724,10 +724,11 @@ class _Run:
         )
         self.locked.on_row = self._on_row
         stop = asyncio.Event()
+        until_s = self.plan.scenario.duration_s
         ticker: asyncio.Future[None] = (
-            asyncio.create_task(self.locked.run_ticker(stop, until_s=self.plan.scenario.duration_s))
+            asyncio.create_task(self.locked.run_ticker(stop, until_s=until_s))
             if self.grid is None
-            else self._grid_ticker(self.grid, stop, until_s=self.plan.scenario.duration_s)
+            else self._grid_ticker(self.grid, stop, until_s=until_s)
         )
         started_wall_s = time.monotonic()
         started_cpu = self._cpu_s()
@@ -757,6 +758,11 @@ class _Run:
                 if self._feed is not None:
                     self._feed.close()
         show.end()
+        self._note_run_figures(started_wall_s=started_wall_s, started_cpu=started_cpu)
+
+    def _note_run_figures(self, *, started_wall_s: float, started_cpu: dict[str, float]) -> None:
+        """run.json's figures of the run phase: wall and CPU seconds, the real-time
+        factor, virtual time's counts, the plant's health, the bus's counts."""
         wall_s = time.monotonic() - started_wall_s
         self.info.cpu_s = {k: v - started_cpu.get(k, 0.0) for k, v in self._cpu_s().items()}
         self.info.wall_s = wall_s
@@ -775,6 +781,13 @@ class _Run:
             "frames_delivered": stats.frames_delivered,
             "frames_dropped": stats.frames_dropped,
         }
+
+    async def _to_origin_instant(self, grid: Grid) -> None:
+        """Virtual time: on to plant time 0's grid instant (see :meth:`run`)."""
+        if not grid.ticked_at(self.clock.now_s()):
+            await grid.next_instant()
+        for _ in range(self.plan.scenario.virtual_time.origin_delay_ticks):
+            await grid.next_instant()
 
     def _grid_ticker(
         self, grid: Grid, stop: asyncio.Event, *, until_s: float
