@@ -53,6 +53,16 @@ Library seams (worked around here, and only here):
   Left on canopen's wall clock: the retry delay after a failed CAN send.
 - Heartbeats and EMCYs are taken from our own subscriptions, stamped with the runtime's
   injected clock, because canopen stamps them with the CAN frame's clock.
+- BaseNode402 keeps each TPDO's values in ``tpdo_values`` by reading every mapped
+  variable's ``raw``, which formats a debug line (two f-strings and an index string)
+  per value whether or not debug logging is on: about 15 us of CPU per TPDO on the
+  rig's 2-core host, over 7,000 TPDOs in Example 3, where the controller's CPU is the
+  run's wall time.  Its callback is replaced by :func:`_tpdo_values_callback`, which
+  stores the same values (byte-aligned variables unpacked as canopen does, any other
+  through ``raw``) and raises canopen's error on a short frame.
+- python-can's socketcand receive costs more CPU per frame than the frame's own
+  handling: a socketcand bus reads through :mod:`controller.socketcand_rx` instead (the
+  same messages).
 - Counting for virtual time: after ``network.connect`` the bus is wrapped
   (:class:`_CountingBus`) so that every frame handed to python-can is counted in
   ``clock.traffic.can_sent``, and a listener added last to python-can's notifier counts
@@ -72,8 +82,14 @@ from typing import Any
 
 import can
 import canopen
-from canopen.objectdictionary import ObjectDictionary, ODRecord, ODVariable, datatypes
-from canopen.pdo.base import PDO_NOT_VALID
+from canopen.objectdictionary import (
+    ObjectDictionary,
+    ObjectDictionaryError,
+    ODRecord,
+    ODVariable,
+    datatypes,
+)
+from canopen.pdo.base import PDO_NOT_VALID, PdoMap, PdoVariable
 from canopen.profiles.p402 import BaseNode402
 from canopen.sdo.client import SdoClient
 from canopen.sdo.constants import RESPONSE_ABORTED
@@ -84,6 +100,7 @@ from controller.config import CanConfig, SingulationConfig
 from controller.core import DriveActuals
 from controller.drive_health import DataAgeReading, FrameArrivals
 from controller.errors import DriveError
+from controller.socketcand_rx import install_fast_receive
 
 CW_ENABLE_OPERATION = 0x000F
 CW_DISABLE_OPERATION = 0x0007  # CiA 402 transition 5: OPERATION ENABLED -> SWITCHED ON
@@ -244,6 +261,69 @@ def _clocked_read_response(
             return response
 
     return read_response
+
+
+_TpdoDecoder = tuple[int, int, int, struct.Struct | None, PdoVariable]
+"""One mapped variable: index, byte slice start and end, its struct (None: not byte
+aligned or not a fixed-size type, read through ``raw``), the variable."""
+
+
+def _tpdo_decoder(var: PdoVariable) -> _TpdoDecoder:
+    """How :func:`_tpdo_values_callback` reads one variable: canopen's
+    ``PdoVariable.get_data`` takes ``len(od) // 8`` bytes at a byte offset when the
+    offset and length are whole bytes, and ``decode_raw`` unpacks a fixed-size type
+    with its struct."""
+    od = var.od
+    offset = var.offset
+    unpack = None
+    if offset is not None and od.data_type is not None and offset % 8 == var.length % 8 == 0:
+        unpack = od.STRUCT_TYPES.get(od.data_type)
+    start = (offset or 0) // 8
+    return (od.index, start, start + len(od) // 8, unpack, var)
+
+
+def _tpdo_values_callback(node: BaseNode402) -> Callable[[PdoMap], None]:
+    """``BaseNode402.on_TPDOs_update_callback`` without ``Variable.raw``'s debug text
+    (see the module docstring): ``node.tpdo_values[index]`` of each mapped variable, in
+    mapping order, from the frame the map has just taken.  A frame too short for a
+    variable raises ``ObjectDictionaryError`` as canopen's ``decode_raw`` does (the
+    values before it stored, the ones after not).  The decoders follow the map's
+    variables: a map read again is decoded by its new entries."""
+    values = node.tpdo_values
+    plans: dict[int, tuple[list[PdoVariable], int, list[_TpdoDecoder]]] = {}
+
+    def on_tpdo(pdo_map: PdoMap) -> None:
+        entries = pdo_map.map
+        plan = plans.get(id(pdo_map))
+        if plan is None or plan[0] is not entries or plan[1] != len(entries):
+            plan = (entries, len(entries), [_tpdo_decoder(var) for var in entries])
+            plans[id(pdo_map)] = plan
+        data = pdo_map.data
+        for index, start, end, unpack, var in plan[2]:
+            if unpack is None:
+                values[index] = var.raw
+                continue
+            try:
+                (values[index],) = unpack.unpack(data[start:end])
+            except struct.error:
+                raise ObjectDictionaryError(
+                    "Mismatch between expected and actual data size"
+                ) from None
+
+    return on_tpdo
+
+
+def _take_tpdo_values(node: BaseNode402) -> bool:
+    """Put :func:`_tpdo_values_callback` in the place of BaseNode402's own on every TPDO
+    (after ``setup_402_state_machine`` added it); True when it was there to replace."""
+    ours = _tpdo_values_callback(node)
+    replaced = False
+    for pdo_map in node.tpdo.values():
+        for i, callback in enumerate(pdo_map.callbacks):
+            if callback == node.on_TPDOs_update_callback:
+                pdo_map.callbacks[i] = ours
+                replaced = True
+    return replaced
 
 
 class DriveRole(enum.StrEnum):
@@ -448,8 +528,15 @@ class DriveBus:
             kwargs["bitrate"] = cfg.bitrate
         network = canopen.Network()
         try:
-            network.connect(interface=cfg.interface, channel=cfg.channel, **kwargs)
+            # The bus canopen's connect would make (can.Bus with these arguments), made
+            # here so that a socketcand bus gets its faster receive before python-can's
+            # notifier thread starts reading it (controller/socketcand_rx.py).
+            network.bus = can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
+            install_fast_receive(network.bus)
+            network.connect()
         except (can.CanError, OSError, ValueError, TypeError) as exc:
+            if network.bus is not None:
+                network.bus.shutdown()
             raise DriveError(f"cannot open CAN {cfg.interface}:{cfg.channel}: {exc}") from exc
         self._count_traffic(network)
         self._network = network
@@ -581,8 +668,10 @@ class DriveBus:
             node.nmt.state = "OPERATIONAL"
             if not state.state_machine_ready:
                 # Once per node: it subscribes the TPDOs and adds BaseNode402's callback
-                # (it keeps the statusword in tpdo_values), then ours.
+                # (it keeps the statusword in tpdo_values), which ours replaces (the same
+                # values, less CPU), then ours that stamps the arrivals.
                 node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
+                _take_tpdo_values(node)
                 node.tpdo[1].add_callback(self._tpdo_callback(state))
                 if role is not DriveRole.SINGULATOR:
                     node.tpdo[2].add_callback(self._tpdo_callback(state, carries_position=True))
