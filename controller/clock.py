@@ -19,11 +19,13 @@ timeout) and the drive adapter's waits (SDO responses, TPDOs, CiA 402 transition
 from __future__ import annotations
 
 import json
+import math
 import os
 import select
 import socket
 import threading
 import time
+import weakref
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -47,6 +49,54 @@ def socket_key(sock: socket.socket) -> str:
     """A TCP socket's local address as the time protocol names it, ``"host:port"``."""
     name = sock.getsockname()
     return f"{name[0]}:{name[1]}"
+
+
+# The served clock writes its two frequent messages (``wait``, ``ack``: one per wait,
+# over a thousand in Example 3) itself rather than through json.dumps, whose encoder
+# (dict walk, generic dispatch) took about 15 us of the ~70 us of CPU a wait costs the
+# controller, all of it wall time under virtual time. The text is json.dumps' with
+# separators (",", ":") byte for byte: strings through json's own ASCII escaper, ints
+# and finite floats by their repr as json.dumps writes them; any other value (a
+# non-finite float, a bool) goes through json.dumps (tests/controller/
+# test_served_clock.py compares the two over generated messages).
+_json_string = json.encoder.encode_basestring_ascii
+
+
+def _json_number(value: object) -> str | None:
+    """json.dumps' text of an int or a finite float; None for any other value."""
+    if type(value) is int:
+        return int.__repr__(value)
+    if type(value) is float and math.isfinite(value):
+        return float.__repr__(value)
+    return None
+
+
+def _compact_json(message: dict[str, Any]) -> str:
+    """json.dumps with the protocol's separators (the fallback of the writers below)."""
+    return json.dumps(message, separators=(",", ":"))
+
+
+def wait_line(*, seq: int, until_s: float, sock: str | None, counts_json: str) -> bytes:
+    """The ``wait`` message's line: json.dumps of ``{"op": "wait", "seq", "until",
+    "sock", "counts"}`` with the protocol's separators, ``counts_json`` the counts' text
+    (:meth:`Traffic.counts_json`)."""
+    seq_text = _json_number(seq) if type(seq) is int else None
+    until_text = _json_number(until_s)
+    if seq_text is None or until_text is None or not (sock is None or type(sock) is str):
+        head = _compact_json({"op": "wait", "seq": seq, "until": until_s, "sock": sock})
+        text = f'{head[:-1]},"counts":{counts_json}}}'
+    else:
+        sock_text = "null" if sock is None else _json_string(sock)
+        text = (
+            f'{{"op":"wait","seq":{seq_text},"until":{until_text},"sock":{sock_text},'
+            f'"counts":{counts_json}}}'
+        )
+    return (text + "\n").encode()
+
+
+def ack_line(counts_json: str) -> bytes:
+    """The ``ack`` message's line (json.dumps' bytes, as :func:`wait_line`)."""
+    return f'{{"op":"ack","counts":{counts_json}}}\n'.encode()
 
 
 @dataclass
@@ -88,6 +138,8 @@ class Traffic:
 
     def wait_can_taken(self, frames: int, *, timeout_s: float) -> bool:
         """Block (wall time) until ``can_taken >= frames``; False after ``timeout_s``."""
+        if self.can_taken >= frames:
+            return True  # it only grows: reached already, no lock or condition needed
         with self._changed:
             return self._changed.wait_for(lambda: self.can_taken >= frames, timeout_s)
 
@@ -119,6 +171,17 @@ class Traffic:
                 "can_taken": self.can_taken,
                 "tcp": {k: {"sent": c.sent, "read": c.read} for k, c in self.tcp.items()},
             }
+
+    def counts_json(self) -> str:
+        """:meth:`counts` as the protocol's compact JSON text, json.dumps' bytes written
+        directly (see :func:`_json_number`): the counts are ints (they start at 0 and the
+        methods above add whole frames and byte counts), the keys strings."""
+        with self._changed:
+            tcp = ",".join(
+                f'{_json_string(k)}:{{"sent":{c.sent},"read":{c.read}}}'
+                for k, c in self.tcp.items()
+            )
+            return f'{{"can_sent":{self.can_sent},"can_taken":{self.can_taken},"tcp":{{{tcp}}}}}'
 
 
 class Clock(Protocol):
@@ -213,6 +276,11 @@ class ServedClock:
         self._frame = threading.local()  # the notifier thread's frame being handed on
         self._seq = 0
         self._buffer = bytearray()
+        # Each socket's key, read once (getsockname is a system call, at every socket
+        # wait otherwise); with the descriptor it was read on (see _socket_key).
+        self._keys: weakref.WeakKeyDictionary[socket.socket, tuple[int, str]] = (
+            weakref.WeakKeyDictionary()
+        )
         self._lock = threading.Lock()
         self._closed = False
         try:
@@ -280,8 +348,23 @@ class ServedClock:
         past the deadline), which alone knows what it has written."""
         if stop.is_set():
             return False
-        granted = self._wait(until_s=deadline_s, sock=socket_key(sock), stop=stop)
+        granted = self._wait(until_s=deadline_s, sock=self._socket_key(sock), stop=stop)
         return bool(granted)
+
+    def _socket_key(self, sock: socket.socket) -> str:
+        """:func:`socket_key`, kept per socket object while its descriptor is the same
+        and its address a bound one: a connected socket's local address does not
+        change. A closed socket (descriptor -1) is asked again, so that it fails as
+        before; an unbound one (port 0, or the wildcard address) is not kept."""
+        fd = sock.fileno()
+        known = self._keys.get(sock)
+        if known is not None and known[0] == fd and fd != -1:
+            return known[1]
+        key = socket_key(sock)
+        host, _, port = key.rpartition(":")
+        if fd != -1 and port != "0" and host not in ("0.0.0.0", "::"):
+            self._keys[sock] = (fd, key)
+        return key
 
     def close(self) -> None:
         """Say ``bye`` and close the connection (idempotent)."""
@@ -304,14 +387,10 @@ class ServedClock:
                 raise ControllerError(f"{self._where}: the served clock is closed")
             self._seq += 1
             seq = self._seq
-            self._send(
-                {
-                    "op": "wait",
-                    "seq": seq,
-                    "until": until_s,
-                    "sock": sock,
-                    "counts": self.traffic.counts(),
-                }
+            self._send_line(
+                wait_line(
+                    seq=seq, until_s=until_s, sock=sock, counts_json=self.traffic.counts_json()
+                )
             )
             while True:
                 message = self._next_message(stop)
@@ -347,7 +426,7 @@ class ServedClock:
     def _take_time(self, message: dict[str, Any]) -> None:
         """``time``: take in the announced frames, move the clock, answer ``ack``."""
         self._move_to(message)
-        self._send({"op": "ack", "counts": self.traffic.counts()})
+        self._send_line(ack_line(self.traffic.counts_json()))
 
     def _move_to(self, message: dict[str, Any]) -> None:
         """Wait for ``expect_can`` frames taken in, then set the clock to ``t``."""
@@ -366,9 +445,11 @@ class ServedClock:
         self._now_s = t_s
 
     def _send(self, message: dict[str, Any]) -> None:
-        line = json.dumps(message, separators=(",", ":")) + "\n"
+        self._send_line((_compact_json(message) + "\n").encode())
+
+    def _send_line(self, line: bytes) -> None:
         try:
-            self._sock.sendall(line.encode("utf-8"))
+            self._sock.sendall(line)
         except OSError as exc:
             raise ControllerError(f"{self._where}: connection broken while sending: {exc}") from exc
 

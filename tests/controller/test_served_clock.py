@@ -15,8 +15,17 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from controller.clock import MonotonicClock, ServedClock, make_clock
+from controller.clock import (
+    MonotonicClock,
+    ServedClock,
+    Traffic,
+    ack_line,
+    make_clock,
+    wait_line,
+)
 from controller.config import ClockConfig, ClockKind
 from controller.errors import ControllerError
 
@@ -37,6 +46,7 @@ class FakeMaster:
         self.port = self.listener.getsockname()[1]
         self.first = first if first is not None else line({"op": "time", "t": 0.0, "expect_can": 0})
         self.received: queue.Queue[dict[str, Any]] = queue.Queue()
+        self.raw_lines: list[bytes] = []  # every line as sent, newline and all
         self.conn: socket.socket | None = None
         self._connected = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="fake-time-master")
@@ -61,6 +71,7 @@ class FakeMaster:
             buffer += chunk
             while b"\n" in buffer:
                 raw, buffer = buffer.split(b"\n", 1)
+                self.raw_lines.append(raw + b"\n")
                 message = json.loads(raw)
                 self.received.put(message)
                 if message.get("op") == "hello":
@@ -401,3 +412,106 @@ def test_monotonic_wait_readable_sees_data_the_deadline_and_the_stop() -> None:
             stop.clear()
             peer.shutdown(socket.SHUT_WR)  # EOF is readable
             assert clock.wait_readable(sock, clock.now_s() + ANSWER_S, stop) is True
+
+
+def _dumps_line(message: dict[str, Any]) -> bytes:
+    """The protocol's line as json.dumps writes it (what the clock sent before it wrote
+    its frequent messages itself)."""
+    return (json.dumps(message, separators=(",", ":")) + "\n").encode("utf-8")
+
+
+_NUMBERS = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-(2**70), 2**70),
+    st.booleans(),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    seq=st.one_of(st.integers(0, 2**64), st.booleans()),
+    until=_NUMBERS,
+    sock=st.one_of(st.none(), st.text(max_size=30), st.just("127.0.0.1:40123")),
+    can_sent=st.integers(0, 2**40),
+    can_taken=st.integers(0, 2**40),
+    tcp=st.lists(
+        st.tuples(st.text(max_size=25), st.integers(0, 2**40), st.integers(0, 2**40)),
+        max_size=4,
+    ),
+)
+def test_the_wait_and_ack_lines_are_json_dumps_bytes(  # noqa: PLR0917 - hypothesis' arguments
+    seq: int,
+    until: float,
+    sock: str | None,
+    can_sent: int,
+    can_taken: int,
+    tcp: list[tuple[str, int, int]],
+) -> None:
+    traffic = Traffic()
+    traffic.can_sent, traffic.can_taken = can_sent, can_taken
+    for key, sent, read in tcp:
+        traffic.tcp_connected(key)
+        traffic.note_tcp_sent(key, sent)
+        traffic.note_tcp_read(key, read)
+    counts = traffic.counts()
+    wait = {"op": "wait", "seq": seq, "until": until, "sock": sock, "counts": counts}
+    assert wait_line(
+        seq=seq, until_s=until, sock=sock, counts_json=traffic.counts_json()
+    ) == _dumps_line(wait)
+    assert ack_line(traffic.counts_json()) == _dumps_line({"op": "ack", "counts": counts})
+
+
+def test_every_line_on_the_wire_is_json_dumps_bytes(master: FakeMaster, clock: ServedClock) -> None:
+    handshake(master)
+    clock.traffic.tcp_connected("127.0.0.1:5020")
+    clock.traffic.note_tcp_sent("127.0.0.1:5020", 12)
+    clock.traffic.note_can_sent()
+    with (
+        socket.create_server(("127.0.0.1", 0)) as server,
+        socket.create_connection(server.getsockname()[:2], timeout=ANSWER_S) as sock,
+    ):
+        stop = threading.Event()
+        waiter = Background(lambda: clock.wait_readable(sock, 0.0125, stop))
+        master.expect("wait")
+        master.send({"op": "time", "t": 0.001, "expect_can": 0})
+        master.expect("ack")
+        master.send({"op": "grant", "seq": 1, "t": 0.002, "expect_can": 0, "readable": True})
+        assert waiter.result() is True
+        waiter = Background(lambda: clock.sleep_until(0.1, stop))
+        master.expect("wait")
+        master.send({"op": "grant", "seq": 2, "t": 0.1, "expect_can": 0, "readable": False})
+        assert waiter.result() is True
+        server_side, _ = server.accept()
+        server_side.close()
+    lines = list(master.raw_lines)
+    assert len(lines) >= 5  # hello, ack, wait, ack, wait
+    for raw in lines:
+        assert raw == _dumps_line(json.loads(raw)), raw
+
+
+def test_a_socket_wait_names_the_socket_it_is_given_each_time(
+    master: FakeMaster, clock: ServedClock
+) -> None:
+    # the key is read once per socket: a second connection (a reconnect) is named by its
+    # own address, and a closed socket fails as it did (its address cannot be read)
+    handshake(master)
+    stop = threading.Event()
+    earlier: list[socket.socket] = []  # kept alive: a new one may get a closed one's fd
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        for seq in (1, 2, 3):
+            with socket.create_connection(server.getsockname()[:2], timeout=ANSWER_S) as sock:
+                earlier.append(sock)
+                local = f"127.0.0.1:{sock.getsockname()[1]}"
+                for again in range(2):
+                    waiter = Background(lambda: clock.wait_readable(sock, 1.0, stop))
+                    wait = master.expect("wait")
+                    assert wait["sock"] == local
+                    number = 2 * (seq - 1) + again + 1
+                    master.send(
+                        {"op": "grant", "seq": number, "t": 0.0, "expect_can": 0, "readable": True}
+                    )
+                    assert waiter.result() is True
+                server_side, _ = server.accept()
+                server_side.close()
+            with pytest.raises(OSError, match="Bad file descriptor"):
+                clock.wait_readable(sock, 1.0, stop)
