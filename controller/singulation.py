@@ -188,10 +188,23 @@ def belt_travel_m(
     demand = speed_m_s if demand_m_s is None else demand_m_s
     travel = 0.0
     steps = max(0, math.ceil(time_s / step_s - 1e-9))
+    # The arithmetic of the plain loop, operation for operation (the same floats): a
+    # full step's ramp bounds and decay, which every step but a short last one uses,
+    # are worked out once, and min/max are written as the comparisons they make. The
+    # core calls this every poll of a cycle, for up to a second of 5 ms steps.
+    full_hi = ramp_m_s2 * step_s
+    full_lo = -ramp_m_s2 * step_s
+    full_decay = 1.0 - math.exp(-step_s / tau_s)
     for k in range(steps):
-        dt = min(step_s, time_s - k * step_s)
-        demand += max(-ramp_m_s2 * dt, min(ramp_m_s2 * dt, command_m_s - demand))
-        decay = 1.0 - math.exp(-dt / tau_s)
+        rest = time_s - k * step_s
+        if rest < step_s:  # min(step_s, rest) is rest only then
+            dt, hi, lo = rest, ramp_m_s2 * rest, -ramp_m_s2 * rest
+            decay = 1.0 - math.exp(-rest / tau_s)
+        else:
+            dt, hi, lo, decay = step_s, full_hi, full_lo, full_decay
+        gap = command_m_s - demand
+        bounded = gap if gap < hi else hi  # min(hi, gap)
+        demand += bounded if bounded > lo else lo  # max(lo, ...)
         travel += demand * dt + (speed - demand) * tau_s * decay
         speed += (demand - speed) * decay
     return travel

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable
 
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from controller.errors import ControllerError
@@ -342,3 +343,70 @@ def test_time_to_travel_inverts_belt_travel() -> None:
     assert time_to_travel_s(
         distance_m=5.0, speed_m_s=0.5, command_m_s=0.0, tau_s=0.25, ramp_m_s2=4.0, limit_s=3.0
     ) == pytest.approx(3.0)
+
+
+def _belt_travel_reference_m(
+    *,
+    time_s: float,
+    speed_m_s: float,
+    command_m_s: float,
+    tau_s: float,
+    ramp_m_s2: float,
+    demand_m_s: float | None = None,
+    step_s: float = 0.005,
+) -> float:
+    """belt_travel_m's plain loop as it was before it was written for speed."""
+    speed = speed_m_s
+    demand = speed_m_s if demand_m_s is None else demand_m_s
+    travel = 0.0
+    steps = max(0, math.ceil(time_s / step_s - 1e-9))
+    for k in range(steps):
+        dt = min(step_s, time_s - k * step_s)
+        demand += max(-ramp_m_s2 * dt, min(ramp_m_s2 * dt, command_m_s - demand))
+        decay = 1.0 - math.exp(-dt / tau_s)
+        travel += demand * dt + (speed - demand) * tau_s * decay
+        speed += (demand - speed) * decay
+    return travel
+
+
+_SPEEDS = st.one_of(st.floats(-3.0, 3.0), st.sampled_from([0.0, -0.0, 0.3, 1.5]))
+
+
+@settings(max_examples=500, deadline=None)
+@given(
+    time_s=st.one_of(st.floats(-0.1, 1.5), st.sampled_from([0.0, 0.005, 0.0125, 0.4, 1.0])),
+    speed_m_s=_SPEEDS,
+    command_m_s=_SPEEDS,
+    demand_m_s=st.one_of(st.none(), _SPEEDS),
+    tau_s=st.floats(1e-3, 1.0),
+    ramp_m_s2=st.one_of(st.floats(1e-3, 1e6), st.sampled_from([4.0, 9.81 * 0.5])),
+    step_s=st.sampled_from([0.005, 0.001, 0.003, 0.01]),
+)
+def test_belt_travel_is_the_plain_loops_float_for_float(  # noqa: PLR0917 - hypothesis
+    time_s: float,
+    speed_m_s: float,
+    command_m_s: float,
+    demand_m_s: float | None,
+    tau_s: float,
+    ramp_m_s2: float,
+    step_s: float,
+) -> None:
+    got = belt_travel_m(
+        time_s=time_s,
+        speed_m_s=speed_m_s,
+        command_m_s=command_m_s,
+        demand_m_s=demand_m_s,
+        tau_s=tau_s,
+        ramp_m_s2=ramp_m_s2,
+        step_s=step_s,
+    )
+    expected = _belt_travel_reference_m(
+        time_s=time_s,
+        speed_m_s=speed_m_s,
+        command_m_s=command_m_s,
+        demand_m_s=demand_m_s,
+        tau_s=tau_s,
+        ramp_m_s2=ramp_m_s2,
+        step_s=step_s,
+    )
+    assert struct.pack("<d", got) == struct.pack("<d", expected)  # the same bits
