@@ -124,6 +124,9 @@ class Traffic:
     _changed: threading.Condition = field(
         default_factory=threading.Condition, repr=False, compare=False
     )
+    # Threads in wait_can_taken (under the lock): a frame taken while none waits, as
+    # nearly all are, skips Condition.notify_all, a few us of CPU on every frame.
+    _waiting: int = field(default=0, repr=False, compare=False)
 
     def note_can_sent(self) -> None:
         """One CAN frame handed to python-can."""
@@ -134,14 +137,19 @@ class Traffic:
         """One CAN frame handled by every listener."""
         with self._changed:
             self.can_taken += 1
-            self._changed.notify_all()
+            if self._waiting:
+                self._changed.notify_all()
 
     def wait_can_taken(self, frames: int, *, timeout_s: float) -> bool:
         """Block (wall time) until ``can_taken >= frames``; False after ``timeout_s``."""
         if self.can_taken >= frames:
             return True  # it only grows: reached already, no lock or condition needed
         with self._changed:
-            return self._changed.wait_for(lambda: self.can_taken >= frames, timeout_s)
+            self._waiting += 1
+            try:
+                return self._changed.wait_for(lambda: self.can_taken >= frames, timeout_s)
+            finally:
+                self._waiting -= 1
 
     def tcp_connected(self, key: str) -> None:
         """A new connection with local address ``key``: its counts start at zero (a

@@ -109,15 +109,16 @@ class SocketcandReceive:
             pos = end + 1
             if single.startswith("< frame ") and single.endswith(" >"):
                 # convert_ascii_message_to_can_message's frame branch, inline
+                # (in its order, so that a malformed frame fails with the same error)
                 parts = single[8:-2].split(" ", 3)
-                can_id = parts[0]
+                arbitration_id, timestamp = int(parts[0], 16), float(parts[1])
                 data = bytearray.fromhex(parts[2])
                 message: can.Message | None = can.Message(
-                    timestamp=float(parts[1]),
-                    arbitration_id=int(can_id, 16),
+                    timestamp=timestamp,
+                    arbitration_id=arbitration_id,
                     data=data,
                     dlc=len(data),
-                    is_extended_id=len(can_id) != 3,
+                    is_extended_id=len(parts[0]) != 3,
                     is_rx=True,
                 )
             else:

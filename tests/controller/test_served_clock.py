@@ -5,6 +5,7 @@ the test tells it. Also MonotonicClock's socket wait."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import queue
@@ -515,3 +516,22 @@ def test_a_socket_wait_names_the_socket_it_is_given_each_time(
                 server_side.close()
             with pytest.raises(OSError, match="Bad file descriptor"):
                 clock.wait_readable(sock, 1.0, stop)
+
+
+def test_a_frame_taken_wakes_a_thread_waiting_for_it_at_once() -> None:
+    # frames taken while nobody waits skip the condition's notify: a waiter that comes
+    # later must still be woken by the frame it waits for, not by its timeout
+    traffic = Traffic()
+    for _ in range(5):
+        traffic.note_can_taken()  # nobody waits
+    assert traffic.wait_can_taken(5, timeout_s=0.0)
+    for frames in (6, 8):
+        waiter = Background(functools.partial(traffic.wait_can_taken, frames, timeout_s=60.0))
+        time.sleep(0.05)  # let it block
+        started_s = time.monotonic()
+        while traffic.can_taken < frames:
+            traffic.note_can_taken()
+        assert waiter.result() is True
+        assert waiter.done_at_s is not None
+        assert waiter.done_at_s - started_s < 5.0  # woken, not timed out
+    assert not traffic.wait_can_taken(100, timeout_s=0.01)

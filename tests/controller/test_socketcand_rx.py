@@ -173,16 +173,28 @@ def test_well_formed_frames_give_python_cans_values(pair: tuple[Client, Client])
 
 
 @pytest.mark.parametrize(
-    "bad", [b"< frame zz 1.0 00 >", b"< frame 181 >", b"< frame 181 1.0 0G >", b"\xff< ok >"]
+    "bad",
+    [
+        b"< frame zz 1.0 00 >",
+        b"< frame 181 >",
+        b"< frame 181 1.0 0G >",
+        b"< frame zz 1.0 0G >",
+        b"< frame 181 x >",
+        b"\xff< ok >",
+    ],
 )
 def test_a_frame_python_can_cannot_parse_fails_the_same_way(
     pair: tuple[Client, Client], bad: bytes
 ) -> None:
     theirs, ours = pair
+    errors = []
     for client in (theirs, ours):
         client.server_side.sendall(bad)
-        with pytest.raises(can.CanError, match="Failed to receive"):
+        with pytest.raises(can.CanError, match="Failed to receive") as caught:
             client.bus.recv(1.0)
+        # the same underlying error (the tracebacks that follow it name other lines)
+        errors.append(str(caught.value).split("  Traceback")[0])
+    assert errors[0] == errors[1]
 
 
 def test_a_closed_server_reads_as_no_message(pair: tuple[Client, Client]) -> None:
