@@ -124,9 +124,11 @@ class Traffic:
     _changed: threading.Condition = field(
         default_factory=threading.Condition, repr=False, compare=False
     )
-    # Threads in wait_can_taken (under the lock): a frame taken while none waits, as
-    # nearly all are, skips Condition.notify_all, a few us of CPU on every frame.
-    _waiting: int = field(default=0, repr=False, compare=False)
+    # The counts the threads in wait_can_taken wait for (under the lock). A frame is
+    # taken with a notify only when it completes one: the served clock's thread waits
+    # for a grant's whole batch of frames, and waking it at each frame of the batch (to
+    # find the count still short and wait again) cost a thread switch per frame.
+    _awaited: list[int] = field(default_factory=list, repr=False, compare=False)
 
     def note_can_sent(self) -> None:
         """One CAN frame handed to python-can."""
@@ -137,7 +139,7 @@ class Traffic:
         """One CAN frame handled by every listener."""
         with self._changed:
             self.can_taken += 1
-            if self._waiting:
+            if self._awaited and self.can_taken >= min(self._awaited):
                 self._changed.notify_all()
 
     def wait_can_taken(self, frames: int, *, timeout_s: float) -> bool:
@@ -145,11 +147,11 @@ class Traffic:
         if self.can_taken >= frames:
             return True  # it only grows: reached already, no lock or condition needed
         with self._changed:
-            self._waiting += 1
+            self._awaited.append(frames)
             try:
                 return self._changed.wait_for(lambda: self.can_taken >= frames, timeout_s)
             finally:
-                self._waiting -= 1
+                self._awaited.remove(frames)
 
     def tcp_connected(self, key: str) -> None:
         """A new connection with local address ``key``: its counts start at zero (a

@@ -535,3 +535,24 @@ def test_a_frame_taken_wakes_a_thread_waiting_for_it_at_once() -> None:
         assert waiter.done_at_s is not None
         assert waiter.done_at_s - started_s < 5.0  # woken, not timed out
     assert not traffic.wait_can_taken(100, timeout_s=0.01)
+
+
+def test_a_waiter_is_notified_once_its_count_is_reached_not_at_every_frame() -> None:
+    traffic = Traffic()
+    notified: list[int] = []
+    notify_all = traffic._changed.notify_all
+
+    def counting_notify_all() -> None:
+        notified.append(traffic.can_taken)
+        notify_all()
+
+    traffic._changed.notify_all = counting_notify_all  # type: ignore[method-assign]
+    waiter = Background(functools.partial(traffic.wait_can_taken, 10, timeout_s=60.0))
+    deadline_s = time.monotonic() + ANSWER_S
+    while not traffic._awaited and time.monotonic() < deadline_s:
+        time.sleep(0.001)  # until it waits
+    for _ in range(12):
+        traffic.note_can_taken()
+    assert waiter.result() is True
+    assert notified[0] == 10  # the frames before its count woke nobody
+    assert traffic._awaited == []
