@@ -59,7 +59,9 @@ Library seams (worked around here, and only here):
   rig's 2-core host, over 7,000 TPDOs in Example 3, where the controller's CPU is the
   run's wall time.  Its callback is replaced by :func:`_tpdo_values_callback`, which
   stores the same values (byte-aligned variables unpacked as canopen does, any other
-  through ``raw``) and raises canopen's error on a short frame.
+  through ``raw``) and raises canopen's error on a short frame.  The poll loop's RPDO
+  writes go through :func:`write_pdo` for the same reason (canopen's ``set_data``
+  hex-encodes each value for its debug line).
 - python-can's socketcand receive costs more CPU per frame than the frame's own
   handling: a socketcand bus reads through :mod:`controller.socketcand_rx` instead (the
   same messages).
@@ -324,6 +326,34 @@ def _take_tpdo_values(node: BaseNode402) -> bool:
                 pdo_map.callbacks[i] = ours
                 replaced = True
     return replaced
+
+
+def write_pdo(pdo_map: PdoMap, name: str, value: int) -> None:
+    """``pdo_map[name].raw = value`` without the debug text canopen builds for it.
+
+    canopen's ``PdoVariable.set_data`` hex-encodes the bytes and builds the map's name
+    for a debug line whether or not debug logging is on; the poll loop writes four or
+    five RPDO values every 40 ms.  A byte-aligned fixed-size variable is encoded by its
+    OD entry (canopen's ``encode_raw``: its range warnings and errors) and put at its
+    bytes, as ``set_data`` does; any other goes through ``raw``.  The variable is
+    canopen's own lookup (a name not mapped raises its KeyError).
+    tests/controller/test_tpdo_values.py compares the two on generated values.
+    """
+    var = pdo_map[name]
+    od = var.od
+    offset = var.offset
+    if (
+        offset is None
+        or offset % 8 != 0
+        or var.length % 8 != 0
+        or od.data_type not in od.STRUCT_TYPES
+    ):
+        var.raw = value
+        return
+    data = od.encode_raw(value)
+    start = offset // 8
+    pdo_map.data[start : start + len(data)] = data
+    pdo_map.update()
 
 
 class DriveRole(enum.StrEnum):
@@ -734,20 +764,20 @@ class DriveBus:
         for role, speed in ((DriveRole.C1, c1_speed_m_s), (DriveRole.C2, c2_speed_m_s)):
             state = self._drives[role]
             rpdo = state.node.rpdo[1]
-            rpdo["Controlword"].raw = words[role]
-            rpdo["Target velocity"].raw = round(speed * 1000.0)
+            write_pdo(rpdo, "Controlword", words[role])
+            write_pdo(rpdo, "Target velocity", round(speed * 1000.0))
             self._transmit(state)
         drum = self._drives[DriveRole.SINGULATOR]
         if drum.echo.phase is not None:
             drum.set_point_high = False  # no set-point under way in the safe state
-            drum.node.rpdo[1]["Controlword"].raw = words[DriveRole.SINGULATOR]
+            write_pdo(drum.node.rpdo[1], "Controlword", words[DriveRole.SINGULATOR])
             self._transmit(drum)
         elif drum.set_point_high:
             # CiA 402 handshake: bit 4 stays up until the drive acknowledges the set-point
             # (statusword bit 12).  A trigger still unacknowledged after the runtime's
             # repeats is so repeated by the next poll's frame; after the ack bit 4 drops.
             if self.trigger_acknowledged():
-                drum.node.rpdo[1]["Controlword"].raw = CW_ENABLE_OPERATION
+                write_pdo(drum.node.rpdo[1], "Controlword", CW_ENABLE_OPERATION)
                 drum.set_point_high = False
             self._transmit(drum)
 
@@ -796,10 +826,10 @@ class DriveBus:
         # Two frames: the target with bit 4 low, then bit 4 rising.  A drive may apply
         # a PDO's objects in mapping order (the rig's emulator does), so the edge must
         # not arrive in the same frame as the target it refers to.
-        rpdo["Target position"].raw = drum.target
-        rpdo["Controlword"].raw = CW_ENABLE_OPERATION
+        write_pdo(rpdo, "Target position", drum.target)
+        write_pdo(rpdo, "Controlword", CW_ENABLE_OPERATION)
         self._transmit(drum)
-        rpdo["Controlword"].raw = CW_ENABLE_OPERATION | CW_NEW_SET_POINT
+        write_pdo(rpdo, "Controlword", CW_ENABLE_OPERATION | CW_NEW_SET_POINT)
         self._transmit(drum)
         drum.set_point_high = True
 

@@ -20,6 +20,7 @@ from controller.drives import (
     _take_tpdo_values,
     _tpdo_values_callback,
     build_object_dictionary,
+    write_pdo,
 )
 from tests.controller.test_drives import Bench, bench  # noqa: F401 - the fixture
 
@@ -27,12 +28,14 @@ ROLES = list(DriveRole)
 
 
 def _master(role: DriveRole, *, ours: bool) -> BaseNode402:
-    """A BaseNode402 on a network without a bus (frames are fed to its maps)."""
+    """A BaseNode402 on a network without a bus (frames are fed to its maps, RPDO
+    values written into them)."""
     network = canopen.Network()
     od = build_object_dictionary(role=role, node_id=5, event_timer_ms=10, actuals_inhibit_100us=80)
     node = BaseNode402(5, od)  # type: ignore[no-untyped-call]
     network.add_node(node)
     node.tpdo.read(from_od=True)  # type: ignore[no-untyped-call]
+    node.rpdo.read(from_od=True)  # type: ignore[no-untyped-call]
     node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
     if ours:
         assert _take_tpdo_values(node)
@@ -142,3 +145,52 @@ def test_the_drive_bus_keeps_the_values_with_ours(bench: Bench) -> None:  # noqa
         )
     # and they are the drives' values: the fakes' statuswords show OPERATION ENABLED
     assert bench.bus.statusword(DriveRole.C1) & 0x6F == 0x27
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    role=st.sampled_from(ROLES),
+    writes=st.lists(
+        st.tuples(
+            st.sampled_from(["Controlword", "Target velocity", "Target position", "Statusword"]),
+            st.integers(-(2**33), 2**33),
+        ),
+        min_size=1,
+        max_size=12,
+    ),
+)
+def test_write_pdo_leaves_the_bytes_and_errors_of_canopens_raw(
+    role: DriveRole, writes: list[tuple[str, int]]
+) -> None:
+    # out-of-range values too: canopen's encode_raw raises (or warns) the same way
+    theirs = _master(role, ours=False)
+    ours = _master(role, ours=False)
+    for name, value in writes:
+        outcomes: list[tuple[object, bytes]] = []
+        for node, ours_too in ((theirs, False), (ours, True)):
+            rpdo = node.rpdo[1]
+            try:
+                if ours_too:
+                    write_pdo(rpdo, name, value)
+                else:
+                    rpdo[name].raw = value
+                outcomes.append((None, bytes(rpdo.data)))
+            except Exception as exc:  # the very exception is compared
+                outcomes.append(((type(exc), str(exc)), bytes(rpdo.data)))
+        assert outcomes[0] == outcomes[1], (name, value)
+
+
+def test_write_pdo_of_a_map_not_on_whole_bytes_is_canopens_raw() -> None:
+    nodes = [_master(DriveRole.C1, ours=False) for _ in range(2)]
+    for node in nodes:
+        rpdo = node.rpdo[1]
+        rpdo.clear()
+        rpdo.add_variable(0x6040, 0, 12)
+        rpdo.add_variable(0x6060, 0, 4)
+        rpdo.add_variable(0x6041, 0, 16)
+    # Controlword after Modes: its 12 bits must leave the 4 above them as they are
+    for name, value in (("Modes of operation", 5), ("Controlword", 0x0ABC), ("Statusword", 7)):
+        nodes[0].rpdo[1][name].raw = value
+        write_pdo(nodes[1].rpdo[1], name, value)
+    assert bytes(nodes[1].rpdo[1].data) == bytes(nodes[0].rpdo[1].data)
+    assert bytes(nodes[1].rpdo[1].data) != bytes(len(nodes[1].rpdo[1].data))
