@@ -78,6 +78,7 @@ import math
 import queue
 import struct
 import threading
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -328,30 +329,43 @@ def _take_tpdo_values(node: BaseNode402) -> bool:
     return replaced
 
 
+_PdoSlot = tuple[list[PdoVariable], int, PdoVariable, int | None]
+"""A mapped variable found by name: the map's entry list and length it was found in,
+the variable, and its first byte (None: not byte aligned or not a fixed-size type)."""
+
+_pdo_slots: weakref.WeakKeyDictionary[PdoMap, dict[str, _PdoSlot]] = weakref.WeakKeyDictionary()
+
+
 def write_pdo(pdo_map: PdoMap, name: str, value: int) -> None:
     """``pdo_map[name].raw = value`` without the debug text canopen builds for it.
 
     canopen's ``PdoVariable.set_data`` hex-encodes the bytes and builds the map's name
-    for a debug line whether or not debug logging is on; the poll loop writes four or
-    five RPDO values every 40 ms.  A byte-aligned fixed-size variable is encoded by its
-    OD entry (canopen's ``encode_raw``: its range warnings and errors) and put at its
-    bytes, as ``set_data`` does; any other goes through ``raw``.  The variable is
-    canopen's own lookup (a name not mapped raises its KeyError).
+    for a debug line whether or not debug logging is on, and its lookup by name first
+    tries the name as a hex index (an exception each time); the poll loop writes four
+    or five RPDO values every 40 ms.  A byte-aligned fixed-size variable is encoded by
+    its OD entry (canopen's ``encode_raw``: its range warnings and errors) and put at
+    its bytes, as ``set_data`` does; any other goes through ``raw``.  The variable is
+    canopen's own lookup (a name not mapped raises its KeyError), kept while the map's
+    entries are the same list of the same length (a map read again is looked up again).
     tests/controller/test_tpdo_values.py compares the two on generated values.
     """
-    var = pdo_map[name]
-    od = var.od
-    offset = var.offset
-    if (
-        offset is None
-        or offset % 8 != 0
-        or var.length % 8 != 0
-        or od.data_type not in od.STRUCT_TYPES
-    ):
+    slots = _pdo_slots.setdefault(pdo_map, {})
+    entries = pdo_map.map
+    slot = slots.get(name)
+    if slot is None or slot[0] is not entries or slot[1] != len(entries):
+        var = pdo_map[name]
+        od = var.od
+        offset = var.offset
+        start = None
+        if offset is not None and offset % 8 == var.length % 8 == 0:
+            start = offset // 8 if od.data_type in od.STRUCT_TYPES else None
+        slot = (entries, len(entries), var, start)
+        slots[name] = slot
+    var, start = slot[2], slot[3]
+    if start is None:
         var.raw = value
         return
-    data = od.encode_raw(value)
-    start = offset // 8
+    data = var.od.encode_raw(value)
     pdo_map.data[start : start + len(data)] = data
     pdo_map.update()
 

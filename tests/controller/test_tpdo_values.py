@@ -194,3 +194,17 @@ def test_write_pdo_of_a_map_not_on_whole_bytes_is_canopens_raw() -> None:
         write_pdo(nodes[1].rpdo[1], name, value)
     assert bytes(nodes[1].rpdo[1].data) == bytes(nodes[0].rpdo[1].data)
     assert bytes(nodes[1].rpdo[1].data) != bytes(len(nodes[1].rpdo[1].data))
+
+
+def test_write_pdo_follows_a_map_read_again() -> None:
+    nodes = [_master(DriveRole.C1, ours=False) for _ in range(2)]
+    write_pdo(nodes[1].rpdo[1], "Target velocity", 1234)  # looked up in the first mapping
+    for node in nodes:
+        rpdo = node.rpdo[1]
+        rpdo.clear()
+        rpdo.add_variable(0x60FF, 0, 32)  # now at bytes 0..3
+        rpdo.add_variable(0x6040, 0, 16)
+    nodes[0].rpdo[1]["Target velocity"].raw = -5
+    write_pdo(nodes[1].rpdo[1], "Target velocity", -5)
+    assert bytes(nodes[1].rpdo[1].data) == bytes(nodes[0].rpdo[1].data)
+    assert bytes(nodes[1].rpdo[1].data)[:4] == (-5).to_bytes(4, "little", signed=True)
