@@ -53,6 +53,18 @@ Library seams (worked around here, and only here):
   Left on canopen's wall clock: the retry delay after a failed CAN send.
 - Heartbeats and EMCYs are taken from our own subscriptions, stamped with the runtime's
   injected clock, because canopen stamps them with the CAN frame's clock.
+- BaseNode402 keeps each TPDO's values in ``tpdo_values`` by reading every mapped
+  variable's ``raw``, which formats a debug line (two f-strings and an index string)
+  per value whether or not debug logging is on: about 15 us of CPU per TPDO on the
+  rig's 2-core host, over 7,000 TPDOs in Example 3, where the controller's CPU is the
+  run's wall time.  Its callback is replaced by :func:`_tpdo_values_callback`, which
+  stores the same values (byte-aligned variables unpacked as canopen does, any other
+  through ``raw``) and raises canopen's error on a short frame.  The poll loop's RPDO
+  writes go through :func:`write_pdo` for the same reason (canopen's ``set_data``
+  hex-encodes each value for its debug line).
+- python-can's socketcand receive costs more CPU per frame than the frame's own
+  handling: a socketcand bus reads through :mod:`controller.socketcand_rx` instead (the
+  same messages).
 - Counting for virtual time: after ``network.connect`` the bus is wrapped
   (:class:`_CountingBus`) so that every frame handed to python-can is counted in
   ``clock.traffic.can_sent``, and a listener added last to python-can's notifier counts
@@ -66,14 +78,21 @@ import math
 import queue
 import struct
 import threading
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import can
 import canopen
-from canopen.objectdictionary import ObjectDictionary, ODRecord, ODVariable, datatypes
-from canopen.pdo.base import PDO_NOT_VALID
+from canopen.objectdictionary import (
+    ObjectDictionary,
+    ObjectDictionaryError,
+    ODRecord,
+    ODVariable,
+    datatypes,
+)
+from canopen.pdo.base import PDO_NOT_VALID, PdoMap, PdoVariable
 from canopen.profiles.p402 import BaseNode402
 from canopen.sdo.client import SdoClient
 from canopen.sdo.constants import RESPONSE_ABORTED
@@ -84,6 +103,7 @@ from controller.config import CanConfig, SingulationConfig
 from controller.core import DriveActuals
 from controller.drive_health import DataAgeReading, FrameArrivals
 from controller.errors import DriveError
+from controller.socketcand_rx import install_fast_receive
 
 CW_ENABLE_OPERATION = 0x000F
 CW_DISABLE_OPERATION = 0x0007  # CiA 402 transition 5: OPERATION ENABLED -> SWITCHED ON
@@ -248,6 +268,110 @@ def _clocked_read_response(
             return response
 
     return read_response
+
+
+_TpdoDecoder = tuple[int, int, int, struct.Struct | None, PdoVariable]
+"""One mapped variable: index, byte slice start and end, its struct (None: not byte
+aligned or not a fixed-size type, read through ``raw``), the variable."""
+
+
+def _tpdo_decoder(var: PdoVariable) -> _TpdoDecoder:
+    """How :func:`_tpdo_values_callback` reads one variable: canopen's
+    ``PdoVariable.get_data`` takes ``len(od) // 8`` bytes at a byte offset when the
+    offset and length are whole bytes, and ``decode_raw`` unpacks a fixed-size type
+    with its struct."""
+    od = var.od
+    offset = var.offset
+    unpack = None
+    if offset is not None and od.data_type is not None and offset % 8 == var.length % 8 == 0:
+        unpack = od.STRUCT_TYPES.get(od.data_type)
+    start = (offset or 0) // 8
+    return (od.index, start, start + len(od) // 8, unpack, var)
+
+
+def _tpdo_values_callback(node: BaseNode402) -> Callable[[PdoMap], None]:
+    """``BaseNode402.on_TPDOs_update_callback`` without ``Variable.raw``'s debug text
+    (see the module docstring): ``node.tpdo_values[index]`` of each mapped variable, in
+    mapping order, from the frame the map has just taken.  A frame too short for a
+    variable raises ``ObjectDictionaryError`` as canopen's ``decode_raw`` does (the
+    values before it stored, the ones after not).  The decoders follow the map's
+    variables: a map read again is decoded by its new entries."""
+    values = node.tpdo_values
+    plans: dict[int, tuple[list[PdoVariable], int, list[_TpdoDecoder]]] = {}
+
+    def on_tpdo(pdo_map: PdoMap) -> None:
+        entries = pdo_map.map
+        plan = plans.get(id(pdo_map))
+        if plan is None or plan[0] is not entries or plan[1] != len(entries):
+            plan = (entries, len(entries), [_tpdo_decoder(var) for var in entries])
+            plans[id(pdo_map)] = plan
+        data = pdo_map.data
+        for index, start, end, unpack, var in plan[2]:
+            if unpack is None:
+                values[index] = var.raw
+                continue
+            try:
+                (values[index],) = unpack.unpack(data[start:end])
+            except struct.error:
+                raise ObjectDictionaryError(
+                    "Mismatch between expected and actual data size"
+                ) from None
+
+    return on_tpdo
+
+
+def _take_tpdo_values(node: BaseNode402) -> bool:
+    """Put :func:`_tpdo_values_callback` in the place of BaseNode402's own on every TPDO
+    (after ``setup_402_state_machine`` added it); True when it was there to replace."""
+    ours = _tpdo_values_callback(node)
+    replaced = False
+    for pdo_map in node.tpdo.values():
+        for i, callback in enumerate(pdo_map.callbacks):
+            if callback == node.on_TPDOs_update_callback:
+                pdo_map.callbacks[i] = ours
+                replaced = True
+    return replaced
+
+
+_PdoSlot = tuple[list[PdoVariable], int, PdoVariable, int | None]
+"""A mapped variable found by name: the map's entry list and length it was found in,
+the variable, and its first byte (None: not byte aligned or not a fixed-size type)."""
+
+_pdo_slots: weakref.WeakKeyDictionary[PdoMap, dict[str, _PdoSlot]] = weakref.WeakKeyDictionary()
+
+
+def write_pdo(pdo_map: PdoMap, name: str, value: int) -> None:
+    """``pdo_map[name].raw = value`` without the debug text canopen builds for it.
+
+    canopen's ``PdoVariable.set_data`` hex-encodes the bytes and builds the map's name
+    for a debug line whether or not debug logging is on, and its lookup by name first
+    tries the name as a hex index (an exception each time); the poll loop writes four
+    or five RPDO values every 40 ms.  A byte-aligned fixed-size variable is encoded by
+    its OD entry (canopen's ``encode_raw``: its range warnings and errors) and put at
+    its bytes, as ``set_data`` does; any other goes through ``raw``.  The variable is
+    canopen's own lookup (a name not mapped raises its KeyError), kept while the map's
+    entries are the same list of the same length (a map read again is looked up again).
+    tests/controller/test_tpdo_values.py compares the two on generated values.
+    """
+    slots = _pdo_slots.setdefault(pdo_map, {})
+    entries = pdo_map.map
+    slot = slots.get(name)
+    if slot is None or slot[0] is not entries or slot[1] != len(entries):
+        var = pdo_map[name]
+        od = var.od
+        offset = var.offset
+        start = None
+        if offset is not None and offset % 8 == var.length % 8 == 0:
+            start = offset // 8 if od.data_type in od.STRUCT_TYPES else None
+        slot = (entries, len(entries), var, start)
+        slots[name] = slot
+    var, start = slot[2], slot[3]
+    if start is None:
+        var.raw = value
+        return
+    data = var.od.encode_raw(value)
+    pdo_map.data[start : start + len(data)] = data
+    pdo_map.update()
 
 
 class DriveRole(enum.StrEnum):
@@ -455,8 +579,15 @@ class DriveBus:
         # that thread: every shutdown waited up to a second for a read to time out
         network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         try:
-            network.connect(interface=cfg.interface, channel=cfg.channel, **kwargs)
+            # The bus canopen's connect would make (can.Bus with these arguments), made
+            # here so that a socketcand bus gets its faster receive before python-can's
+            # notifier thread starts reading it (controller/socketcand_rx.py).
+            network.bus = can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
+            install_fast_receive(network.bus)
+            network.connect()
         except (can.CanError, OSError, ValueError, TypeError) as exc:
+            if network.bus is not None:
+                network.bus.shutdown()
             raise DriveError(f"cannot open CAN {cfg.interface}:{cfg.channel}: {exc}") from exc
         self._count_traffic(network)
         self._network = network
@@ -588,8 +719,10 @@ class DriveBus:
             node.nmt.state = "OPERATIONAL"
             if not state.state_machine_ready:
                 # Once per node: it subscribes the TPDOs and adds BaseNode402's callback
-                # (it keeps the statusword in tpdo_values), then ours.
+                # (it keeps the statusword in tpdo_values), which ours replaces (the same
+                # values, less CPU), then ours that stamps the arrivals.
                 node.setup_402_state_machine(read_pdos=False)  # type: ignore[no-untyped-call]
+                _take_tpdo_values(node)
                 node.tpdo[1].add_callback(self._tpdo_callback(state))
                 if role is not DriveRole.SINGULATOR:
                     node.tpdo[2].add_callback(self._tpdo_callback(state, carries_position=True))
@@ -652,20 +785,20 @@ class DriveBus:
         for role, speed in ((DriveRole.C1, c1_speed_m_s), (DriveRole.C2, c2_speed_m_s)):
             state = self._drives[role]
             rpdo = state.node.rpdo[1]
-            rpdo["Controlword"].raw = words[role]
-            rpdo["Target velocity"].raw = round(speed * 1000.0)
+            write_pdo(rpdo, "Controlword", words[role])
+            write_pdo(rpdo, "Target velocity", round(speed * 1000.0))
             self._transmit(state)
         drum = self._drives[DriveRole.SINGULATOR]
         if drum.echo.phase is not None:
             drum.set_point_high = False  # no set-point under way in the safe state
-            drum.node.rpdo[1]["Controlword"].raw = words[DriveRole.SINGULATOR]
+            write_pdo(drum.node.rpdo[1], "Controlword", words[DriveRole.SINGULATOR])
             self._transmit(drum)
         elif drum.set_point_high:
             # CiA 402 handshake: bit 4 stays up until the drive acknowledges the set-point
             # (statusword bit 12).  A trigger still unacknowledged after the runtime's
             # repeats is so repeated by the next poll's frame; after the ack bit 4 drops.
             if self.trigger_acknowledged():
-                drum.node.rpdo[1]["Controlword"].raw = CW_ENABLE_OPERATION
+                write_pdo(drum.node.rpdo[1], "Controlword", CW_ENABLE_OPERATION)
                 drum.set_point_high = False
             self._transmit(drum)
 
@@ -714,10 +847,10 @@ class DriveBus:
         # Two frames: the target with bit 4 low, then bit 4 rising.  A drive may apply
         # a PDO's objects in mapping order (the rig's emulator does), so the edge must
         # not arrive in the same frame as the target it refers to.
-        rpdo["Target position"].raw = drum.target
-        rpdo["Controlword"].raw = CW_ENABLE_OPERATION
+        write_pdo(rpdo, "Target position", drum.target)
+        write_pdo(rpdo, "Controlword", CW_ENABLE_OPERATION)
         self._transmit(drum)
-        rpdo["Controlword"].raw = CW_ENABLE_OPERATION | CW_NEW_SET_POINT
+        write_pdo(rpdo, "Controlword", CW_ENABLE_OPERATION | CW_NEW_SET_POINT)
         self._transmit(drum)
         drum.set_point_high = True
 
