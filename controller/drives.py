@@ -62,9 +62,6 @@ Library seams (worked around here, and only here):
   through ``raw``) and raises canopen's error on a short frame.  The poll loop's RPDO
   writes go through :func:`write_pdo` for the same reason (canopen's ``set_data``
   hex-encodes each value for its debug line).
-- python-can's socketcand receive costs more CPU per frame than the frame's own
-  handling: a socketcand bus reads through :mod:`controller.socketcand_rx` instead (the
-  same messages).
 - Counting for virtual time: after ``network.connect`` the bus is wrapped
   (:class:`_CountingBus`) so that every frame handed to python-can is counted in
   ``clock.traffic.can_sent``, and a listener added last to python-can's notifier counts
@@ -103,7 +100,6 @@ from controller.config import CanConfig, SingulationConfig
 from controller.core import DriveActuals
 from controller.drive_health import DataAgeReading, FrameArrivals
 from controller.errors import DriveError
-from controller.socketcand_rx import install_fast_receive
 
 CW_ENABLE_OPERATION = 0x000F
 CW_DISABLE_OPERATION = 0x0007  # CiA 402 transition 5: OPERATION ENABLED -> SWITCHED ON
@@ -579,12 +575,7 @@ class DriveBus:
         # that thread: every shutdown waited up to a second for a read to time out
         network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
         try:
-            # The bus canopen's connect would make (can.Bus with these arguments), made
-            # here so that a socketcand bus gets its faster receive before python-can's
-            # notifier thread starts reading it (controller/socketcand_rx.py).
-            network.bus = can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
-            install_fast_receive(network.bus)
-            network.connect()
+            network.connect(interface=cfg.interface, channel=cfg.channel, **kwargs)
         except (can.CanError, OSError, ValueError, TypeError) as exc:
             if network.bus is not None:
                 network.bus.shutdown()
