@@ -66,7 +66,12 @@ from emulators.canbus.cia402_state_machine import (
 )
 from emulators.canbus.drive_port import PlantPort
 from emulators.canbus.drive_roster import RIG_DRIVES, DriveConfig, DriveKind
-from emulators.canbus.motion_profile import MotionProfile, ProfileLimits, clamp_int32
+from emulators.canbus.motion_profile import (
+    MotionProfile,
+    ProfileLimits,
+    clamp_int32,
+    wrap_int32,
+)
 
 log = logging.getLogger(__name__)
 
@@ -512,7 +517,7 @@ class Cia402Drive:
                 + 0.5 * ((speed_si or 0.0) + previous_speed_si) * dt_s
             )
         self._position_actual_exact = position_si / self.config.position_unit_si
-        self._position_actual = clamp_int32(self._position_actual_exact)
+        self._position_actual = wrap_int32(self._position_actual_exact)
         if not self._frozen_velocity:
             self._velocity_actual = clamp_int32((speed_si or 0.0) / self.config.velocity_unit_si)
 

@@ -46,8 +46,15 @@ FOLLOWING_ERROR_WINDOW_OFF = 0xFFFFFFFF
 
 
 def clamp_int32(value: float) -> int:
-    """``value`` rounded and saturated to INT32, the type of 0x6064, 0x606C and 0x60F4."""
+    """``value`` rounded and saturated to INT32, the type of 0x606C and 0x60F4."""
     return max(-(2**31), min(2**31 - 1, round(value)))
+
+
+def wrap_int32(value: float) -> int:
+    """``value`` rounded and wrapped to INT32 (two's complement), as a drive's position
+    counter 0x6064 runs over: a conveyor at 1 m/s in um passes 2^31 after 36 minutes,
+    and a position that stood still there would read as a belt that stopped."""
+    return (round(value) + 2**31) % 2**32 - 2**31
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -521,3 +521,23 @@ def test_the_tpdo_fill_gives_canopens_bytes_in_every_state(bench: Bench) -> None
     run(0.2)
     assert compared > 2_000
     assert len(contents) > 100  # the contents changed: not a comparison of zeros
+
+
+def test_position_actual_wraps_over_int32_as_a_drive_counter_does(bench: Bench) -> None:
+    # 2^31 um is 2147.48 m: a conveyor at 1 m/s passes it after 36 minutes (the hour's
+    # soak did, at plant minute 48). A saturated count would stand still there and the
+    # controller would rightly take the drive for one that no longer tracks.
+    bench.start_nodes()
+    bench.enable(1)
+    bench.notify(0x301, struct.pack("<i", 1000))  # RPDO2: target 1000 mm/s
+    bench.run(1.0)  # ramped up and settled at 1 m/s
+    bench.plant._axes[0].position = 2147.40  # m: 80 mm before the count runs over
+    bench.frames()
+    bench.run(0.2)
+    positions = [
+        struct.unpack("<ii", data)[1] for can_id, data in bench.frames() if can_id == 0x281
+    ]
+    steps = [((b - a + 2**31) % 2**32) - 2**31 for a, b in zip(positions, positions[1:])]
+    assert max(positions) > 2**31 - 100_000  # it got to the top of the range
+    assert min(positions) < -(2**31) + 200_000  # and went on from the bottom
+    assert all(0 < step < 20_000 for step in steps)  # every TPDO moved on: 1 m/s x <= 20 ms
