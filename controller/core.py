@@ -200,6 +200,9 @@ class _SlipChannel:
     name: str
     detector: PaperSlipDetector | DriftSlipDetector
     alarm_until_s: float | None = None
+    # The poll whose sample first exceeded the threshold, waiting for the next poll to
+    # confirm it (see ``ControllerCore._slip_step``).
+    pending_since_s: float | None = None
 
     def update(
         self,
@@ -211,6 +214,7 @@ class _SlipChannel:
         belt_position_m: float,
         same_object: bool,
         timing_uncertainty_s: float,
+        leading_unconfirmed: bool = False,
     ) -> SlipEstimate:
         if isinstance(self.detector, PaperSlipDetector):
             return self.detector.update(
@@ -227,6 +231,7 @@ class _SlipChannel:
             belt_speed_m_s=drive.velocity_m_s,
             same_object=same_object,
             timing_uncertainty_s=timing_uncertainty_s,
+            leading_unconfirmed=leading_unconfirmed,
         )
 
     def reset(self) -> None:
@@ -264,6 +269,12 @@ class ControllerCore:
     _edges: dict[str, EdgeMonitor] = field(init=False, repr=False)
     _recurring: RecurrenceCounter = field(init=False, repr=False)
     _lah2_seen_since_s: float | None = field(default=None, repr=False)
+    # An LAH1 leading edge at the array's entry with no trailing edge: (edge, belt
+    # position) when first seen, and the judged polls in a row it stood still since.
+    _entry_edge: tuple[float, float] | None = field(default=None, repr=False)
+    _entry_standing_polls: int = field(default=0, repr=False)
+    _entry_seen_polls: int = field(default=0, repr=False)
+    _entry_detail: str | None = field(default=None, repr=False)
     _lav_pass: list[LavSample] = field(default_factory=list, repr=False)
     _lav_last_empty: LavSample | None = field(default=None, repr=False)
     _lav_ref: tuple[int, LavPass] | None = field(default=None, repr=False)
@@ -383,16 +394,17 @@ class ControllerCore:
         inputs: PollInputs,
         reading: StationReading | None,
         sensor_faults: Sequence[str],
-    ) -> tuple[dict[SafeCause, list[str]], bool]:
+    ) -> tuple[dict[SafeCause, list[str]], bool, bool]:
         """The checks beyond the electrical diagnostics: faults recurring in a window,
         an input image that stops changing, implausible edges.  Returns the causes
-        present (for the supervisor) and whether this poll's edges must be held back
-        (the image repeats while motion is expected)."""
+        present (for the supervisor), whether this poll's edges must be held back
+        (the image repeats while motion is expected) and whether the image repeats the
+        previous poll's word for word."""
         checks = self.config.sensor_checks
         causes: dict[SafeCause, list[str]] = {}
         self._now_s = now
         if reading is None:
-            return causes, False
+            return causes, False, False
         recurring = self._recurring.update(now_s=now, faulty=bool(sensor_faults))
         if recurring is not None:
             causes[SafeCause.SENSOR_FAULT] = [
@@ -413,9 +425,68 @@ class ControllerCore:
             ).items()
             if monitor.implausible
         ]
+        if not hold:
+            standing = self._entry_edge_standing(reading=reading, c1=inputs.c1)
+            if standing is not None:
+                implausible.append(standing)
         if implausible:
             causes[SafeCause.SENSOR_IMPLAUSIBLE] = implausible
-        return causes, hold
+        return causes, hold, verdict.repeated
+
+    def _entry_edge_standing(
+        self, *, reading: StationReading, c1: DriveActuals | None
+    ) -> str | None:
+        """An LAH1 leading edge upstream of the LAV with no trailing edge (see
+        ``_entering_unseen``) that stays put while C1 carries the belt on: an object
+        entering the array rides the belt, so its leading edge moves with it.  One that
+        moved less than half the belt's travel since it was taken (at its second poll)
+        and lags it by more than a pitch plus ``sensor_checks.edge_band_m``, for
+        ``sensor_checks.implausible_polls`` judged polls in a row, is the leading loop reading a value with nothing there (a drift
+        or an offset of an empty array), or an object jammed at the entry: either way
+        the line must stop."""
+        checks, lah1 = self.config.sensor_checks, self.config.sensors.lah1
+        pair = reading.lah1
+        empty = pair is None or (pair.leading_m is None and pair.trailing_m is None)
+        if self._entry_detail is not None:
+            # Reported: it holds until LAH1 reads nothing blocked at all (the jammed
+            # object taken away, the loop mended).  The safe state stops the belt, which
+            # must not clear it, and an object that came in meanwhile hides the loop.
+            if not empty:
+                return self._entry_detail
+            self._entry_detail = None
+        if pair is None or not self._entering_unseen(pair):
+            self._entry_edge = None
+            self._entry_seen_polls = 0
+            self._entry_standing_polls = 0
+            return None
+        if c1 is None or abs(c1.velocity_m_s) < checks.stale_min_speed_m_s:
+            return None  # not judged: the belt does not carry an entering object on
+        assert pair.leading_m is not None
+        if self._entry_edge is None or self._entry_seen_polls < 2:
+            # The first sighting may be the input filter on its way from the edge of the
+            # object that just left (a step passes through intermediate values): the
+            # edge is taken where the second poll reads it.
+            self._entry_edge = (pair.leading_m, c1.position_m)
+            self._entry_seen_polls += 1
+            self._entry_standing_polls = 0
+            return None
+        edge0_m, belt0_m = self._entry_edge
+        belt_travel_m = abs(c1.position_m - belt0_m)
+        edge_travel_m = abs(pair.leading_m - edge0_m)
+        lag_m = belt_travel_m - edge_travel_m
+        # Standing, not merely slow: a bird that walks against the belt as it enters
+        # still moves with it by more than half its travel.
+        if lag_m > lah1.pitch_m + checks.edge_band_m and edge_travel_m < 0.5 * belt_travel_m:
+            self._entry_standing_polls += 1
+        else:
+            self._entry_standing_polls = 0
+        if self._entry_standing_polls < checks.implausible_polls:
+            return None
+        self._entry_detail = (
+            f"lah1: leading edge at {pair.leading_m:.3f} m (no trailing edge) lags the belt "
+            f"by {1000 * lag_m:.0f} mm since it appeared"
+        )
+        return self._entry_detail
 
     def _motion_expected(self, *, now: float, inputs: PollInputs, reading: StationReading) -> bool:
         """Something in view rides a running belt, so the image must change: an edge of an
@@ -592,6 +663,23 @@ class ControllerCore:
             and c1.position_m + objects[-1].offset_m < self.config.singulation.e_d_m
         )
 
+    def _entering_unseen(self, pair: EdgePair) -> bool:
+        """LAH1 shows a leading edge upstream of the LAV with no trailing edge: an
+        object entering the array (its rear upstream of the first beam, which reads as
+        nothing blocked), or an empty array whose leading loop has drifted into the
+        first beams.  Nothing else in view tells them apart until the edge rides the
+        belt or reaches the LAV."""
+        return (
+            self.config.slip.surface_reference is SurfaceReference.DRIVE
+            and pair.trailing_m is None
+            and pair.leading_m is not None
+            and pair.leading_m < self.config.sensors.lav.x_m
+        )
+
+    def _drop_pending_slip(self) -> None:
+        for channel in self._slip.values():
+            channel.pending_since_s = None
+
     def _slip_alarm_held(self, now: float) -> bool:
         """The slip alarm as held from earlier polls (no new sample this poll)."""
         return any(
@@ -623,7 +711,7 @@ class ControllerCore:
                 events.append({"event": "bad_image", "at_s": now, "error": str(exc)})
         if reading is not None:
             reading = self._hide_stuck_beams(now=now, reading=reading, events=events)
-        sensor_causes, hold_edges = self._sensor_checks(
+        sensor_causes, hold_edges, sensor_repeated = self._sensor_checks(
             now=now, inputs=inputs, reading=reading, sensor_faults=sensor_faults
         )
         drive_faults, heartbeat_losses = self._drive_health(inputs)
@@ -664,8 +752,17 @@ class ControllerCore:
                 # nothing new.  The slip alarm holds, the objects go on with the belt.
                 slip_alarm = self._slip_alarm_held(now)
                 reading = replace(reading, lah1=None, lah2=None)
+                # The sample waiting for confirmation came from the image this one
+                # repeats: it was stale, not slip.
+                self._drop_pending_slip()
             else:
-                slip_alarm = self._slip_step(now=now, reading=reading, inputs=inputs, events=events)
+                slip_alarm = self._slip_step(
+                    now=now,
+                    reading=reading,
+                    inputs=inputs,
+                    events=events,
+                    repeated=sensor_repeated,
+                )
             c1_speed, trigger = self._singulation_step(
                 now=now,
                 reading=reading,
@@ -680,6 +777,9 @@ class ControllerCore:
             # nominal line speeds, no new decisions.
             c1_speed = cfg.singulation.c1_speed_m_s
             c2_speed = cfg.singulation.c2_speed_m_s
+            self._drop_pending_slip()
+        else:
+            self._drop_pending_slip()
         running_lamp = status.mode is Mode.RUNNING and (
             int(now / cfg.station.running_toggle_s) % 2 == 0
         )
@@ -797,9 +897,14 @@ class ControllerCore:
             self._zero_since_s = now_s
 
     def _reset_tracking(self) -> None:
+        self._entry_edge = None
+        self._entry_seen_polls = 0
+        self._entry_standing_polls = 0
+        self._entry_detail = None
         for channel in self._slip.values():
             channel.reset()
             channel.alarm_until_s = None
+            channel.pending_since_s = None
         self._queue.clear()
         self._last_triggered = None
         self._eta_s = None
@@ -817,7 +922,10 @@ class ControllerCore:
         reading: StationReading,
         inputs: PollInputs,
         events: list[dict[str, Any]],
+        repeated: bool,
     ) -> bool:
+        """The slip detectors' poll; ``repeated``: the image is word for word the
+        previous poll's (it cannot confirm a pending slip sample)."""
         alarm = False
         sensors = self.config.sensors
         channels: tuple[tuple[str, EdgePair | None, DriveActuals | None, float], ...] = (
@@ -853,8 +961,26 @@ class ControllerCore:
                 belt_position_m=self._belt_at_measurement_m(drive, latency_s),
                 same_object=name == "lah1" and len(self._queue.objects) == 1,
                 timing_uncertainty_s=inputs.image_uncertainty_s,
+                leading_unconfirmed=name == "lah1" and self._entering_unseen(pair),
             )
+            if (
+                estimate.slipping
+                and channel.alarm_until_s is None
+                and (channel.pending_since_s is None or repeated)
+            ):
+                # A first sample beyond the threshold may come from an image up to a poll
+                # old (a gateway that froze since the previous poll answers with the image
+                # it had then, which still differs from the previous one): its edges lag
+                # the belt by the belt's travel since.  Only the next image tells: a
+                # repeat of this one is stale (its edges are held back, and this sample
+                # is dropped), a fresh one that still shows slip confirms it.  The cost:
+                # a slip alarm is set one poll later than its first sample.
+                channel.pending_since_s = now
+                estimate = replace(estimate, slipping=False)
+            elif not estimate.slipping:
+                channel.pending_since_s = None
             if estimate.slipping:
+                channel.pending_since_s = None
                 if channel.alarm_until_s is None:
                     events.append(
                         {

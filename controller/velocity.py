@@ -187,7 +187,7 @@ class _EdgeDrift:
     settle_samples: int = 0
     suspect_step_m: float = 0.015
     _skipped: int = 0
-    _samples: list[tuple[float, float]] = field(default_factory=list)
+    _samples: list[tuple[float, float, bool]] = field(default_factory=list)
     _reference: ReferenceBand | None = None
     _last_offset_m: float | None = None
     _pending_m: float | None = None
@@ -200,8 +200,18 @@ class _EdgeDrift:
         self._skipped = 0
 
     def update(
-        self, *, offset_m: float | None, allowed_step_m: float, quantization_m: float
+        self,
+        *,
+        offset_m: float | None,
+        allowed_step_m: float,
+        quantization_m: float,
+        tolerance_m: float = 0.0,
+        unconfirmed: bool = False,
     ) -> _Drift | None:
+        """One sample.  ``unconfirmed``: nothing but the edge itself says an object is
+        there (see :meth:`DriftSlipDetector.update`); while the reference samples
+        disagree by more than ``tolerance_m`` beyond their quantization, such samples
+        are dropped from the reference, oldest first, instead of being averaged in."""
         if offset_m is None:
             self.reset()
             return None
@@ -238,14 +248,34 @@ class _EdgeDrift:
             self._skipped += 1  # the object may still be settling on this belt
             return None
         if self._reference is None:
-            self._samples.append((offset_m, quantization_m))
-            if len(self._samples) >= self.reference_samples:
-                self._reference = ReferenceBand.of(self._samples)
+            self._samples.append((offset_m, quantization_m, unconfirmed))
+            if len(self._samples) < self.reference_samples:
+                return None
+            while (
+                self._samples
+                and self._samples[0][2]
+                and _spread_beyond_m(self._samples) > tolerance_m
+            ):
+                # An edge that did not ride the belt while it was referenced is no
+                # object's edge yet (a drifted empty reading at the array's entry):
+                # averaging it in would make the real edge, when it comes, a drift.
+                self._samples.pop(0)
+            if len(self._samples) < self.reference_samples:
+                return None
+            self._reference = ReferenceBand.of([(m, q) for m, q, _ in self._samples])
             return None
         return _Drift(
             excess_m=self._reference.excess_m(offset_m, quantization_m=quantization_m),
             raw_m=offset_m - self._reference.centre_m,
         )
+
+
+def _spread_beyond_m(samples: list[tuple[float, float, bool]]) -> float:
+    """How far the samples' intervals (offset +- quantization / 2) fail to overlap (m;
+    0 or less when they do)."""
+    low = max(m - 0.5 * q for m, q, _ in samples)
+    high = min(m + 0.5 * q for m, q, _ in samples)
+    return low - high
 
 
 @dataclass(kw_only=True)
@@ -332,6 +362,7 @@ class DriftSlipDetector:
         belt_speed_m_s: float,
         same_object: bool = False,
         timing_uncertainty_s: float = 0.0,
+        leading_unconfirmed: bool = False,
     ) -> SlipEstimate:
         """Feed one poll (edges in m on the LAH, belt position in m, belt speed in m/s).
 
@@ -346,6 +377,7 @@ class DriftSlipDetector:
         quantization = self.quantization_m + (
             self.quantization_per_speed_s + 2.0 * timing_uncertainty_s
         ) * abs(belt_speed_m_s)
+        threshold = self.threshold_m + self.threshold_per_speed_s * abs(belt_speed_m_s)
         drifts = [
             d
             for d in (
@@ -353,6 +385,8 @@ class DriftSlipDetector:
                     offset_m=None if leading_m is None else leading_m - belt_position_m,
                     allowed_step_m=allowed,
                     quantization_m=quantization,
+                    tolerance_m=threshold,
+                    unconfirmed=leading_unconfirmed,
                 ),
                 self._trail.update(
                     offset_m=None if trailing_m is None else trailing_m - belt_position_m,
@@ -389,12 +423,18 @@ class DriftSlipDetector:
             speed = belt_speed_m_s + _slope(self._track)
         self.last_speed_m_s = speed
         statistic = abs(drift_m)
-        threshold = self.threshold_m + self.threshold_per_speed_s * abs(belt_speed_m_s)
+        # The only object in view with both edges read, one of them not yet giving a
+        # drift (settling, referencing, a step held back): the other's drift alone may
+        # be that edge's fault (a drifting loop), which the second edge contradicts
+        # once it gives one (a rigid object's edges drift together).  Wait for it.
+        waiting = (
+            same_object and leading_m is not None and trailing_m is not None and len(drifts) < 2
+        )
         return SlipEstimate(
             at_s=now_s,
             object_speed_m_s=speed,
             statistic=statistic,
-            slipping=statistic > threshold,
+            slipping=statistic > threshold and not waiting,
         )
 
 

@@ -105,7 +105,9 @@ def test_slip_raises_do0_and_clears_after_the_hold() -> None:
     assert alarm, "slip not detected"
     assert all(now >= 0.4 for now in alarm)
     # The drift must pass the threshold (3 mm + 3 ms x 0.3 m/s) beyond the reading's
-    # quantization interval (5 mm + 0.3 m/s x 5 ms), at 0.1 m/s: at most 0.104 s + a poll
+    # quantization interval (5 mm + 0.3 m/s x 5 ms), at 0.1 m/s: at most 0.104 s + a poll,
+    # and the next poll confirms it (a first sample beyond the threshold may be a stale
+    # image's)
     slip_cfg, lah1 = core.config.slip, core.config.sensors.lah1
     worst_m = (
         slip_cfg.drift_threshold_m
@@ -114,7 +116,7 @@ def test_slip_raises_do0_and_clears_after_the_hold() -> None:
         + lah1.latency_spread_s * 0.3
     )
     assert worst_m == pytest.approx(0.0104)
-    assert alarm[0] - 0.4 <= worst_m / 0.1 + T
+    assert alarm[0] - 0.4 <= worst_m / 0.1 + 2 * T
     assert any(e["event"] == "slip_alarm_set" for _, c in results for e in c.events)
 
 
@@ -444,3 +446,109 @@ def test_a_bird_seen_too_late_for_its_cycle_is_logged_as_lost(
         assert [e["kind"] for e in seen_lost] == ["late"]
     else:
         assert seen_lost == []
+
+
+def test_an_image_frozen_since_the_previous_poll_raises_no_slip_alarm() -> None:
+    """The gateway freezes 12 ms after a poll: the next poll reads the image of then, 28 ms
+    old but different from the previous one, whose edges lag the belt by 14 mm at
+    0.5 m/s: beyond the threshold (4.5 mm) past the quantization interval, and under the
+    15 mm step the drift detector holds back anyway.  The poll after repeats it word for
+    word: the first sample was stale, not slip, and no alarm may be raised."""
+    core = ControllerCore(config=config(e_d_m=5.0))  # no trigger in this test
+    speed, front0, length, freeze_poll = 0.5, 0.25, 0.2, 12
+    latency = core.config.sensors.lah1.latency_s
+    alarms: list[float] = []
+    lags_m: list[float] = []
+    for k in range(freeze_poll + 8):
+        now = k * T
+        taken_at = min(now, (freeze_poll - 1) * T + 0.012) - latency
+        front = front0 + speed * taken_at
+        lags_m.append(front0 + speed * (now - latency) - front)
+        lead, trail = lah_beam_of(front), lah_beam_of(front - length)
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(lah1=(lead, None if trail is None else trail + 1)),
+                c1=drive(speed, speed * now),
+                c2=drive(0.46, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        if cmd.output_word & 0b1:
+            alarms.append(now)
+    assert lags_m[freeze_poll] == pytest.approx(0.014)
+    assert alarms == []
+
+
+def test_a_slip_alarm_is_confirmed_by_the_next_fresh_poll() -> None:
+    """A real slip: the first sample beyond the threshold is held one poll, and the next
+    (a fresh image that still shows the slip) raises the alarm."""
+    core = ControllerCore(config=config(e_d_m=5.0))
+    detector = core._slip["lah1"].detector
+    over_s: list[float] = []
+    update = detector.update
+
+    def watched(**kw: Any) -> Any:
+        estimate = update(**kw)
+        if estimate.slipping:
+            over_s.append(kw["now_s"])
+        return estimate
+
+    detector.update = watched  # type: ignore[method-assign]
+
+    def slip(now: float) -> float:  # the object falls behind at 0.1 m/s from t = 0.4 s
+        return 0.0 if now < 0.4 else 0.1 * (now - 0.4)
+
+    results = run_belt(core, polls=30, speed=0.3, front0=0.15, slip=slip)
+    events = [e for _, c in results for e in c.events if e["event"] == "slip_alarm_set"]
+    assert len(events) == 1
+    assert over_s, "slip not seen"
+    assert events[0]["at_s"] == pytest.approx(over_s[0] + T)
+    words = {round(now, 3): c.output_word & 0b1 for now, c in results}
+    assert words[round(over_s[0], 3)] == 0
+    assert words[round(over_s[0] + T, 3)] == 1
+
+
+def test_an_entry_edge_that_stands_while_the_belt_runs_is_implausible_until_lah1_empties() -> None:
+    """drift.yaml: LAH1's leading loop drifts, so the empty array reads an edge at its
+    first beams (no trailing edge) that stays put while C1 runs.  An entering object
+    rides the belt; one that lags it by more than a pitch plus the edge band for three
+    judged polls is implausible (safe state, do1), and stays so while the edge is read,
+    the belt stopped, until LAH1 reads nothing blocked at all."""
+    core = ControllerCore(config=config(e_d_m=5.0))
+    speed = 0.5
+    results: list[tuple[float, Commands]] = []
+    belt = 0.0
+    for k in range(120):
+        now = k * T
+        safe = bool(results) and results[-1][1].safe_state
+        v = 0.0 if safe else speed
+        belt += v * T
+        # 4.75 mA and creeping: beam 5.6 of 120, about 28 mm into the array; then (from
+        # poll 80) the loop is mended and reads nothing blocked
+        lead_mA = 4.0 if k >= 80 else 4.75 + 0.02 * k / 40
+        cmd = core.step(
+            PollInputs(
+                now_s=now,
+                next_poll_at_s=now + T,
+                image=image(lah1=(None, None), lah1_lead_mA=lead_mA),
+                c1=drive(v, belt),
+                c2=drive(0.46 if not safe else 0.0, 0.0),
+                singulator=drive(0.0, 0.0),
+            )
+        )
+        results.append((now, cmd))
+    entered = [
+        (now, e) for now, c in results for e in c.events if e["event"] == "safe_state_entered"
+    ]
+    assert entered, "the standing entry edge was not judged"
+    first_s, event = entered[0]
+    assert "sensor-implausible" in event["causes"]
+    # first sighting at poll 0, taken at poll 1, then 20 mm of belt travel a poll: the
+    # lag exceeds 15 mm from poll 2, three in a row at poll 4
+    assert first_s == pytest.approx(4 * T)
+    assert all(c.output_word & 0b10 for now, c in results if 4 * T <= now < 80 * T)
+    assert all(c.safe_state for now, c in results if 4 * T <= now < 80 * T)
+    assert not results[-1][1].safe_state  # recovered 25 healthy polls after LAH1 emptied
+    assert not any(c.output_word & 0b1 for _, c in results)  # never a slip alarm

@@ -390,3 +390,111 @@ def test_a_slow_read_widens_the_quantization_by_the_travel_in_its_uncertainty() 
 
     assert statistic(0.0) == pytest.approx(0.0045 - PITCH / 2)
     assert statistic(0.004) == 0.0  # 2.5 mm + 4 mm of travel each side
+
+
+def _plant_detector() -> DriftSlipDetector:
+    # plant.yaml's slip settings on LAH1
+    return DriftSlipDetector(
+        threshold_m=0.003,
+        reference_samples=5,
+        quantization_m=PITCH,
+        quantization_per_speed_s=0.005,
+        jump_m=0.03,
+        settle_samples=1,
+        threshold_per_speed_s=0.003,
+    )
+
+
+def _beam_floor(x_m: float) -> float:
+    return math.floor(x_m / PITCH + 1e-9) * PITCH
+
+
+@pytest.mark.parametrize("stand_polls", [5, 7, 9, 11])
+def test_an_unconfirmed_edge_that_never_rode_the_belt_is_not_the_reference(
+    stand_polls: int,
+) -> None:
+    # LAH1's leading loop of an empty array has drifted into its first beams: it reads
+    # an edge at 25 mm that stands while the belt runs at 0.7 m/s (drift.yaml); then the
+    # next bird's front enters and rides the belt.  The standing samples, averaged into
+    # the reference, make the riding front a drift; unconfirmed (nothing but the edge
+    # says an object is there), they are dropped from it.
+    speed = 0.7
+
+    def alarms(unconfirmed: bool) -> list[int]:
+        det = _plant_detector()
+        out = []
+        for k in range(stand_polls + 15):
+            belt = speed * k * T
+            standing = k < stand_polls
+            lead = 0.025 if standing else _beam_floor(0.04 + speed * (k - stand_polls) * T)
+            est = det.update(
+                now_s=k * T,
+                leading_m=lead,
+                trailing_m=None,
+                belt_position_m=belt,
+                belt_speed_m_s=speed,
+                leading_unconfirmed=unconfirmed and lead < 0.1,
+            )
+            if est.slipping:
+                out.append(k)
+        return out
+
+    assert alarms(False), "the mixed reference should read the riding front as a drift"
+    assert alarms(True) == []
+
+
+def test_an_unconfirmed_edge_stays_one_while_it_rides() -> None:
+    # An entering front that rides the belt from the start gets its reference at once,
+    # unconfirmed or not, and a slip after it is seen as before.
+    speed = 0.3
+
+    def first_alarm(unconfirmed: bool) -> int | None:
+        det = _plant_detector()
+        for k in range(40):
+            belt = speed * k * T
+            slip = 0.0 if k < 15 else 0.1 * (k - 15) * T
+            lead = _beam_floor(0.01 + belt - slip)
+            est = det.update(
+                now_s=k * T,
+                leading_m=lead,
+                trailing_m=None,
+                belt_position_m=belt,
+                belt_speed_m_s=speed,
+                leading_unconfirmed=unconfirmed and lead < 0.1,
+            )
+            if est.slipping:
+                return k
+        return None
+
+    assert first_alarm(True) is not None
+    assert first_alarm(True) == first_alarm(False)
+
+
+def test_one_object_waits_for_its_second_edge_before_alarming() -> None:
+    # One bird in view: its leading loop drifts (18.75 mm/s) from the start; its rear
+    # comes into view at poll 10 and rides the belt.  Until the rear gives a drift the
+    # front's alone is not a slip; once it does, it contradicts the front.
+    speed = 0.5
+
+    def alarms(same_object: bool) -> list[int]:
+        det = _plant_detector()
+        out = []
+        for k in range(30):
+            now = k * T
+            belt = speed * now
+            lead = _beam_floor(0.06 + belt + 0.01875 * now)
+            trail = _beam_floor(belt - 0.14) if k >= 10 else None
+            est = det.update(
+                now_s=now,
+                leading_m=lead,
+                trailing_m=trail,
+                belt_position_m=belt,
+                belt_speed_m_s=speed,
+                same_object=same_object,
+            )
+            if est.slipping:
+                out.append(k)
+        return out
+
+    assert alarms(True) == []
+    assert alarms(False), "two objects' edges are not fused this way: the front alarms"
