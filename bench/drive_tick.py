@@ -3,11 +3,12 @@
     python bench/drive_tick.py [--ticks 5000] [--repeat 5]
 
 The drives run as in a run (a manual clock, the first-order plant of the drive tests,
-and a bus that only counts what is sent: the hub's share of a frame is not measured): NMT operational, the conveyors enabled at 1 m/s and 0.5 m/s
-with the TPDO inhibit time the controller configures (8 ms), the singulator enabled and
-holding. Prints the CPU microseconds per tick of the three (best and median of the
-repeats; process time, so another busy process moves it little) and the frames sent.
-This is the loop virtual time runs 5,500 times for Example 3's 11 s.
+and a bus that only counts what is sent: the hub's share of a frame is not measured):
+NMT operational, the conveyors enabled at 1 m/s and 0.5 m/s with the TPDO inhibit time
+the controller configures (8 ms), the singulator enabled and holding. Prints the CPU
+microseconds per tick of the three (best and median of the repeats; process time, so
+another busy process moves it little) and the frames sent. This is the loop virtual
+time runs 5,500 times for Example 3's 11 s.
 """
 
 from __future__ import annotations

@@ -441,9 +441,9 @@ class ControllerCore:
         entering the array rides the belt, so its leading edge moves with it.  One that
         moved less than half the belt's travel since it was taken (at its second poll)
         and lags it by more than a pitch plus ``sensor_checks.edge_band_m``, for
-        ``sensor_checks.implausible_polls`` judged polls in a row, is the leading loop reading a value with nothing there (a drift
-        or an offset of an empty array), or an object jammed at the entry: either way
-        the line must stop."""
+        ``sensor_checks.implausible_polls`` judged polls in a row, is the leading loop
+        reading a value with nothing there (a drift or an offset of an empty array), or
+        an object jammed at the entry: either way the line must stop."""
         checks, lah1 = self.config.sensor_checks, self.config.sensors.lah1
         pair = reading.lah1
         empty = pair is None or (pair.leading_m is None and pair.trailing_m is None)

@@ -7,6 +7,7 @@ channel. Nothing here sleeps: time moves only when the test advances the clock.
 
 from __future__ import annotations
 
+import itertools
 import math
 import struct
 import uuid
@@ -537,7 +538,7 @@ def test_position_actual_wraps_over_int32_as_a_drive_counter_does(bench: Bench) 
     positions = [
         struct.unpack("<ii", data)[1] for can_id, data in bench.frames() if can_id == 0x281
     ]
-    steps = [((b - a + 2**31) % 2**32) - 2**31 for a, b in zip(positions, positions[1:])]
+    steps = [((b - a + 2**31) % 2**32) - 2**31 for a, b in itertools.pairwise(positions)]
     assert max(positions) > 2**31 - 100_000  # it got to the top of the range
     assert min(positions) < -(2**31) + 200_000  # and went on from the bottom
     assert all(0 < step < 20_000 for step in steps)  # every TPDO moved on: 1 m/s x <= 20 ms
