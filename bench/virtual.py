@@ -32,10 +32,18 @@ def main() -> int:
     parser.add_argument("--suite", type=Path, default=Path("scenarios"))
     parser.add_argument("--out", type=Path, default=Path("out/bench/virtual"))
     parser.add_argument("--only", nargs="*", default=None, help="scenario names to run")
+    parser.add_argument(
+        "--max-s",
+        type=float,
+        default=600.0,
+        help="leave out scenarios longer than this many plant seconds (default 600: the "
+        "hour's soak, as `pytest scenarios` does)",
+    )
     args = parser.parse_args()
     plans = [p.with_time(TimeMode.VIRTUAL) for p in compile_suite(args.suite)]
     if args.only:
         plans = [p for p in plans if p.name in set(args.only)]
+    plans = [p for p in plans if p.scenario.duration_s <= args.max_s]
     print(
         f"{'scenario':28s} {'plant s':>7s} {'wall s':>6s} {'factor':>7s} {'rig cpu':>7s} "
         f"{'ctl cpu':>7s} {'grants':>6s} {'instants':>8s} {'whole s':>7s}  verdict"
