@@ -800,15 +800,9 @@ class _Run:
         locked = self.locked
 
         def tick() -> None:
-            if stop.is_set() or done.done():
-                grid.unsubscribe(tick)
-                if not done.done():
-                    done.set_result(None)
-                return
             locked.tick()
-            if locked.plant.time_s >= until_s:
-                grid.unsubscribe(tick)
-                done.set_result(None)
+            if locked.plant.time_s >= until_s and not done.done():
+                done.set_result(None)  # finished() below unsubscribes it
 
         def failed(exc: BaseException) -> None:
             if not done.done():
@@ -817,23 +811,22 @@ class _Run:
         try:
             tick()
         except Exception as exc:
-            grid.unsubscribe(tick)
             failed(exc)
+        if done.done():
             return done
-        if not done.done():
-            grid.subscribe(tick, on_error=failed)
-            stop_waiter = asyncio.ensure_future(stop.wait())
+        grid.subscribe(tick, on_error=failed)
+        stop_waiter = asyncio.ensure_future(stop.wait())
 
-            def stopped(_: object) -> None:
-                if not done.done():
-                    done.set_result(None)
+        def stopped(_: object) -> None:
+            if not done.done():
+                done.set_result(None)
 
-            def finished(_: object) -> None:
-                stop_waiter.cancel()
-                grid.unsubscribe(tick)
+        def finished(_: object) -> None:
+            stop_waiter.cancel()
+            grid.unsubscribe(tick)
 
-            stop_waiter.add_done_callback(stopped)
-            done.add_done_callback(finished)
+        stop_waiter.add_done_callback(stopped)
+        done.add_done_callback(finished)
         return done
 
     def _drain_records(self) -> None:

@@ -469,7 +469,6 @@ class _VirtualSelector(selectors.BaseSelector):
                 at_s = master.next_instant(timer_at_s)
                 grid = master.grid
                 if grid:
-                    assert grid is not None
                     grid_at_s = grid.at_s(grid.next_k)
                     if grid_at_s <= at_s:
                         # a grid instant before anything else (at a tie, before the
