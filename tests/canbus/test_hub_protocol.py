@@ -173,6 +173,9 @@ def test_a_client_vanishing_mid_frame_is_logged_and_the_bus_goes_on(hub: HubHand
     assert hub.call(lambda: hub.hub.stats.frames_received) == 1
 
 
+# b must keep reading 200 kB/s on a thread for 4 s of wall time: it failed once under
+# -n 2 at load 6, so ci/check runs it with the other wall-clock tests, one at a time
+@pytest.mark.realtime
 def test_a_client_that_stops_reading_is_cut_off_not_waited_for() -> None:
     handle = start_hub(config=HubConfig(max_backlog_bytes=64 * 1024, send_buffer_bytes=16 * 1024))
     try:

@@ -165,8 +165,10 @@ def test_gateway_loss_safe_state_and_recovery(make_rig: Callable[..., Rig]) -> N
 
     rig.server.stop()
     assert wait_for(lambda: rig.has_event("safe_state_entered", cause="gateway-loss"))
-    assert wait_for(lambda: c1.target == 0)  # conveyors commanded to stop
-    assert rig.drives[DriveRole.C2].target == 0
+    # conveyors commanded to stop: C1's and C2's RPDOs are two frames, taken in one
+    # after the other by the fake drives' listener, so each is waited for
+    assert wait_for(lambda: c1.target == 0)
+    assert wait_for(lambda: rig.drives[DriveRole.C2].target == 0)
 
     writes_before = len(rig.server.writes)
     rig.server.start()
