@@ -1,11 +1,14 @@
 # yaml-language-server: $schema=../../docs/schemas/scenario.schema.json
-# Seven broilers of mixed length (0.22-0.30 m) at uneven front-to-front spacings (0.58-0.72
-# m), t_c = 0.8 s: each inside the observable envelope for a cycle that starts at the
-# controller's arrival cap (0.553..0.730 m, docs/controller.md "Holding the cycle"). The
-# 0.72 m spacing right after the 0.58 m one starts from a belt the close bird slowed: it
-# was lost (0.90 s) while the next bird was looked for at the LAV alone, and is held
-# (0.876 s in virtual time) since LAH1's first beam is the sighting point while LAH1 is
-# empty (singulation.lah_sighting).
+# Seven broilers of mixed length (0.22-0.30 m) at uneven front-to-front spacings (0.58-0.70
+# m), t_c = 0.8 s, each inside the observable envelope for the speed its cycle starts at
+# (docs/controller.md "Holding the cycle"): 0.553..0.730 m from the controller's arrival
+# cap. The 0.62 m spacing right after the 0.58 m one is at the envelope's edge: its cycle
+# starts from a belt the close bird slowed (0.25-0.42 m/s at that bird's trigger, by the
+# phase of the polls), from where the envelope reaches 0.60-0.68 m with LAH1's first beam
+# as the sighting point (singulation.lah_sighting); the cycle took 0.80-0.854 s at every
+# phase. That spacing was 0.72 m until December 2026, outside the envelope from those
+# speeds: its cycle took 0.86-0.96 s by the phase and passed the 10 % bound at 6 phases of
+# 20 (campaigns/poll_phase.yaml; docs/virtual-time.md "One phase per run").
 name: mixed_tc0_8
 description: Seven broilers of mixed length at uneven spacings inside the observable envelope, t_c = 0.8
   s
@@ -55,7 +58,7 @@ plant:
     mu_s: 0.6
     mu_k: 0.5
     length_m: 0.3
-    gap_m: 0.48
+    gap_m: 0.38
   - shape: broiler
     height_m: 0.2
     mass_kg: 2.0
