@@ -203,6 +203,8 @@ class _SlipChannel:
     # The poll whose sample first exceeded the threshold, waiting for the next poll to
     # confirm it (see ``ControllerCore._slip_step``).
     pending_since_s: float | None = None
+    # the drift when the alarm's hold was last renewed (the drift detector's channels)
+    alarm_drift_m: float = 0.0
 
     def update(
         self,
@@ -981,6 +983,7 @@ class ControllerCore:
                 channel.pending_since_s = None
             if estimate.slipping:
                 channel.pending_since_s = None
+                drift_m = estimate.statistic or 0.0
                 if channel.alarm_until_s is None:
                     events.append(
                         {
@@ -992,7 +995,20 @@ class ControllerCore:
                             "belt_speed_m_s": drive.velocity_m_s,
                         }
                     )
-                channel.alarm_until_s = now + self.config.slip.alarm_hold_s
+                    channel.alarm_until_s = now + self.config.slip.alarm_hold_s
+                    channel.alarm_drift_m = drift_m
+                elif not isinstance(channel.detector, DriftSlipDetector) or (
+                    drift_m >= channel.alarm_drift_m + self.config.slip.drift_threshold_m
+                ):
+                    # Still slipping: the hold is renewed. The drift detector's statistic
+                    # is a displacement, which stays when a short slip has ended and the
+                    # object rides on where it went; only its growth (a threshold more
+                    # since the last renewal) says the object still moves against the
+                    # belt. (Until December 2026 any drift over the threshold renewed it,
+                    # and the alarm stayed lit for as long as the object stayed displaced:
+                    # Example 2's x0 = 145 mm kept do0 on to the end of the run.)
+                    channel.alarm_until_s = now + self.config.slip.alarm_hold_s
+                    channel.alarm_drift_m = drift_m
             if channel.alarm_until_s is not None:
                 if now >= channel.alarm_until_s:
                     events.append({"event": "slip_alarm_cleared", "at_s": now, "sensor": name})

@@ -232,11 +232,18 @@ class _EdgeDrift:
             # A large step may be the analog input filter passing through intermediate
             # values on the way to another object's edge: hold it back one poll.  It is
             # believed when the next sample continues it in a straight line (an object
-            # held still while the belt runs on); otherwise the edge is re-referenced.
+            # held still while the belt runs on) or stays where it went (a short slip
+            # that has ended: the object rides on, displaced); otherwise the edge is
+            # re-referenced.  (Until December 2026 a step that stayed was re-referenced
+            # too, and a slip of 15 to 20 mm within a poll or two was taken for the
+            # object's new normal: Example 2's slip at x0 = 145 mm went unseen at one
+            # phase of the polls in 20.)
             pending, self._pending_m = self._pending_m, offset_m
             if pending is None:
                 return None
-            if abs(offset_m - (2.0 * pending - last)) > self.suspect_step_m:
+            continues = abs(offset_m - (2.0 * pending - last)) <= self.suspect_step_m
+            stays = abs(offset_m - pending) <= self.suspect_step_m
+            if not (continues or stays):
                 self.reset()
                 self._last_offset_m = offset_m
                 return None

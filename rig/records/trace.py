@@ -69,28 +69,26 @@ class TraceRecorder:
         self.stream_path = self.folder / "trace.arrows"
         self.parquet_path = self.folder / "trace.parquet"
         self.flush_rows = flush_rows
-        self._columns: list[str] | None = None
+        self._columns: tuple[str, ...] | None = None
         self._schema: pa.Schema | None = None
-        self._rows: dict[str, list[Value]] = {}
-        self._buffered = 0
+        # rows as they came, one tuple each: turned into columns at the flush (a row of
+        # 55 values was 55 list appends, a third of the truth row's cost)
+        self._rows: list[tuple[Value, ...]] = []
         self._sink: pa.OSFile | None = None
         self._writer: ipc.RecordBatchStreamWriter | None = None
 
     def append(self, row: Mapping[str, Value]) -> None:
         if self._columns is None:
-            self._columns = list(row)
+            self._columns = tuple(row)
             self._schema = self._make_schema(row)
-            self._rows = {n: [] for n in self._columns}
             self._sink = pa.OSFile(str(self.stream_path), "wb")
             self._writer = ipc.new_stream(self._sink, self._schema)
-        if list(row) != self._columns:
+        if tuple(row) != self._columns:
             raise ValueError(
                 f"trace row has columns {sorted(row)}, expected {sorted(self._columns)}"
             )
-        for name, value in row.items():
-            self._rows[name].append(value)
-        self._buffered += 1
-        if self._buffered >= self.flush_rows:
+        self._rows.append(tuple(row.values()))
+        if len(self._rows) >= self.flush_rows:
             self.flush()
 
     def set_metadata(self, key: str, doc: Any) -> None:
@@ -110,17 +108,16 @@ class TraceRecorder:
         return pa.schema(fields, metadata={k: json.dumps(v) for k, v in docs.items()})
 
     def flush(self) -> None:
-        if self._writer is None or self._buffered == 0:
+        if self._writer is None or not self._rows:
             return
         assert self._schema is not None
         assert self._sink is not None
-        batch = pa.record_batch(
-            [pa.array(self._rows[f.name], type=f.type) for f in self._schema], schema=self._schema
-        )
+        columns = zip(*self._rows, strict=True)
+        arrays = [pa.array(c, type=f.type) for c, f in zip(columns, self._schema, strict=True)]
+        batch = pa.record_batch(arrays, schema=self._schema)
         self._writer.write_batch(batch)
         self._sink.flush()
-        self._rows = {n: [] for n in self._rows}
-        self._buffered = 0
+        self._rows = []
 
     def close(self) -> Path | None:
         """Flush, close the stream and write trace.parquet; returns its path."""

@@ -43,6 +43,10 @@ variants:
       - kind: slip_detected
         within_s: 0.2
         why: the slip starts at release and lasts about 0.1 s; five polls to alarm
+      - kind: no_false_slip_alarm
+        why: >-
+          the broiler rides the platform again after its slip, displaced: the alarm must
+          clear after its hold, not stay lit for as long as the broiler stays displaced
       - kind: real_time
   - name: free_response
     # Table V's identification run: the platform alone from 0.15 m

@@ -20,7 +20,7 @@ import pytest
 import yaml
 
 from rig.cli.execute import execute
-from rig.plan.plan import load_plan
+from rig.plan.plan import load_plan, load_plans
 from rig.plan.scenario import TimeMode
 from rig.run.runner import RunError, run_plan_blocking
 
@@ -147,3 +147,24 @@ def test_origin_delay_ticks_moves_plant_time_0_against_the_controllers_polls(
     assert origins[1] - origins[0] == pytest.approx(3 * 0.002, abs=1e-12)
     # the polls keep their schedule: in plant time they come 6 ms earlier (modulo a poll)
     assert (first_polls[0] - first_polls[1]) % 0.04 == pytest.approx(0.006, abs=1e-9)
+
+
+def test_example2s_short_slip_is_seen_at_the_poll_phase_that_once_missed_it(
+    tmp_path: Path,
+) -> None:
+    # At 9 ticks (18 ms) of delay the broiler's slip at release read as one 15 mm step
+    # of its edge against the platform and then held: the drift detector held the step
+    # back and re-referenced the edge, and the slip was never alarmed (both of the
+    # judge's slip episodes missed). tests/controller/test_velocity.py has the rule.
+    scenario = yaml.safe_load((REPO / "scenarios" / "paper" / "example2_platform.yaml").read_text())
+    scenario["variants"] = [v for v in scenario["variants"] if v["name"] == "x0_145mm"]
+    scenario["duration_s"] = 1.0
+    scenario["virtual_time"] = {"origin_delay_ticks": 9}
+    path = tmp_path / "example2.yaml"
+    path.write_text(yaml.safe_dump(scenario))
+    (plan,) = load_plans(path)
+    out = tmp_path / "run"
+    execute(plan.with_time(TimeMode.VIRTUAL), out=out, progress=False)
+    measured = _measurements(out)
+    assert measured["slip_detected/slips"][0] == 2
+    assert measured["slip_detected/missed"][0] == 0
