@@ -552,3 +552,37 @@ def test_an_entry_edge_that_stands_while_the_belt_runs_is_implausible_until_lah1
     assert all(c.safe_state for now, c in results if 4 * T <= now < 80 * T)
     assert not results[-1][1].safe_state  # recovered 25 healthy polls after LAH1 emptied
     assert not any(c.output_word & 0b1 for _, c in results)  # never a slip alarm
+
+
+def test_a_slip_that_ended_clears_its_alarm_after_the_hold() -> None:
+    # The object falls 20 mm behind between 0.4 and 0.6 s and then rides on, displaced:
+    # its drift stays over the threshold, but it no longer grows, so the alarm must
+    # clear one hold after the slip (it stayed lit for good before December 2026).
+    core = ControllerCore(config=config(e_d_m=5.0))
+
+    def slip(now: float) -> float:
+        return 0.0 if now < 0.4 else min(0.1 * (now - 0.4), 0.02)
+
+    results = run_belt(core, polls=70, speed=0.3, front0=0.15, slip=slip)
+    alarm = [now for now, c in results if c.output_word & 0b1]
+    assert alarm, "slip not detected"
+    hold_s = core.config.slip.alarm_hold_s
+    # renewed at most until the slip ended (0.6 s) and a couple of polls of smoothing
+    assert max(alarm) <= 0.6 + hold_s + 3 * T
+    assert not results[-1][1].output_word & 0b1
+    assert any(e["event"] == "slip_alarm_cleared" for _, c in results for e in c.events)
+
+
+def test_a_slip_that_goes_on_keeps_its_alarm_lit() -> None:
+    # The object falls behind at 0.1 m/s for 1.6 s, longer than the hold: its drift
+    # grows every poll, so the alarm stays lit from when it is set to the slip's end.
+    core = ControllerCore(config=config(e_d_m=5.0))
+
+    def slip(now: float) -> float:
+        return 0.0 if now < 0.4 else 0.1 * (min(now, 2.0) - 0.4)
+
+    results = run_belt(core, polls=55, speed=0.3, front0=0.15, slip=slip)
+    lit = [(now, bool(c.output_word & 0b1)) for now, c in results]
+    first = next(now for now, on in lit if on)
+    assert first < 0.7
+    assert all(on for now, on in lit if first <= now <= 2.0)
