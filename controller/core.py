@@ -457,9 +457,7 @@ class ControllerCore:
                 return self._entry_detail
             self._entry_detail = None
         if pair is None or not self._entering_unseen(pair):
-            self._entry_edge = None
-            self._entry_seen_polls = 0
-            self._entry_standing_polls = 0
+            self._forget_entry_edge()
             return None
         if c1 is None or abs(c1.velocity_m_s) < checks.stale_min_speed_m_s:
             return None  # not judged: the belt does not carry an entering object on
@@ -745,6 +743,7 @@ class ControllerCore:
         else:
             self._fault_reset_countdown = cfg.safety.recovery_healthy_polls
         slip_alarm = False
+        slip_sampled = False
         trigger: TriggerPlan | None = None
         c1_speed = 0.0
         c2_speed = 0.0
@@ -754,10 +753,8 @@ class ControllerCore:
                 # nothing new.  The slip alarm holds, the objects go on with the belt.
                 slip_alarm = self._slip_alarm_held(now)
                 reading = replace(reading, lah1=None, lah2=None)
-                # The sample waiting for confirmation came from the image this one
-                # repeats: it was stale, not slip.
-                self._drop_pending_slip()
             else:
+                slip_sampled = True
                 slip_alarm = self._slip_step(
                     now=now,
                     reading=reading,
@@ -779,8 +776,9 @@ class ControllerCore:
             # nominal line speeds, no new decisions.
             c1_speed = cfg.singulation.c1_speed_m_s
             c2_speed = cfg.singulation.c2_speed_m_s
-            self._drop_pending_slip()
-        else:
+        if not slip_sampled:
+            # No fresh sample this poll (an image that repeats the one a waiting sample
+            # came from, none at all, not running): nothing can confirm a waiting one.
             self._drop_pending_slip()
         running_lamp = status.mode is Mode.RUNNING and (
             int(now / cfg.station.running_toggle_s) % 2 == 0
@@ -898,10 +896,13 @@ class ControllerCore:
         elif self._zero_since_s is None:
             self._zero_since_s = now_s
 
-    def _reset_tracking(self) -> None:
+    def _forget_entry_edge(self) -> None:
         self._entry_edge = None
         self._entry_seen_polls = 0
         self._entry_standing_polls = 0
+
+    def _reset_tracking(self) -> None:
+        self._forget_entry_edge()
         self._entry_detail = None
         for channel in self._slip.values():
             channel.reset()

@@ -272,7 +272,8 @@ aligned or not a fixed-size type, read through ``raw``), the variable."""
 
 
 def _tpdo_decoder(var: PdoVariable) -> _TpdoDecoder:
-    """How :func:`_tpdo_values_callback` reads one variable: canopen's
+    """How :func:`_tpdo_values_callback` reads one variable (and :func:`write_pdo`
+    writes one: at those bytes when it has a struct): canopen's
     ``PdoVariable.get_data`` takes ``len(od) // 8`` bytes at a byte offset when the
     offset and length are whole bytes, and ``decode_raw`` unpacks a fixed-size type
     with its struct."""
@@ -354,19 +355,15 @@ def write_pdo(pdo_map: PdoMap, name: str, value: int) -> None:
     slot = slots.get(name)
     if slot is None or slot[0] is not entries or slot[1] != len(entries):
         var = pdo_map[name]
-        od = var.od
-        offset = var.offset
-        start = None
-        if offset is not None and offset % 8 == var.length % 8 == 0:
-            start = offset // 8 if od.data_type in od.STRUCT_TYPES else None
-        slot = (entries, len(entries), var, start)
+        _, first_byte, _, packs, _ = _tpdo_decoder(var)  # the same byte layout both ways
+        slot = (entries, len(entries), var, None if packs is None else first_byte)
         slots[name] = slot
-    var, start = slot[2], slot[3]
-    if start is None:
+    var, at = slot[2], slot[3]
+    if at is None:
         var.raw = value
         return
     data = var.od.encode_raw(value)
-    pdo_map.data[start : start + len(data)] = data
+    pdo_map.data[at : at + len(data)] = data
     pdo_map.update()
 
 

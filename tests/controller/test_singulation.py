@@ -391,22 +391,15 @@ def test_belt_travel_is_the_plain_loops_float_for_float(  # noqa: PLR0917 - hypo
     ramp_m_s2: float,
     step_s: float,
 ) -> None:
-    got = belt_travel_m(
-        time_s=time_s,
-        speed_m_s=speed_m_s,
-        command_m_s=command_m_s,
-        demand_m_s=demand_m_s,
-        tau_s=tau_s,
-        ramp_m_s2=ramp_m_s2,
-        step_s=step_s,
-    )
-    expected = _belt_travel_reference_m(
-        time_s=time_s,
-        speed_m_s=speed_m_s,
-        command_m_s=command_m_s,
-        demand_m_s=demand_m_s,
-        tau_s=tau_s,
-        ramp_m_s2=ramp_m_s2,
-        step_s=step_s,
-    )
+    belt = {
+        "time_s": time_s,
+        "speed_m_s": speed_m_s,
+        "command_m_s": command_m_s,
+        "demand_m_s": demand_m_s,
+        "tau_s": tau_s,
+        "ramp_m_s2": ramp_m_s2,
+        "step_s": step_s,
+    }
+    got = belt_travel_m(**belt)
+    expected = _belt_travel_reference_m(**belt)
     assert struct.pack("<d", got) == struct.pack("<d", expected)  # the same bits

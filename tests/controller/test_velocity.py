@@ -500,45 +500,36 @@ def test_one_object_waits_for_its_second_edge_before_alarming() -> None:
     assert alarms(False), "two objects' edges are not fused this way: the front alarms"
 
 
+def _alarms_on_offsets(offsets_m: list[float], belt_speed_m_s: float = 0.3) -> list[int]:
+    """The polls a drift detector alarms at for a leading edge at these offsets from a
+    belt at ``belt_speed_m_s``."""
+    det = DriftSlipDetector(threshold_m=0.006, reference_samples=3)
+    alarms = []
+    for k, offset_m in enumerate(offsets_m):
+        belt = belt_speed_m_s * k * T
+        out = det.update(
+            now_s=k * T,
+            leading_m=offset_m + belt,
+            trailing_m=None,
+            belt_position_m=belt,
+            belt_speed_m_s=belt_speed_m_s,
+        )
+        if out.slipping:
+            alarms.append(k)
+    return alarms
+
+
 @pytest.mark.parametrize("step_m", [0.0155, 0.02, 0.025])
 def test_drift_detector_sees_a_short_slip_that_steps_once_and_rides_on(step_m: float) -> None:
     # A slip within one poll (Example 2's broiler released on the platform): the offset
     # steps by more than the suspect step (15 mm) once, then the object rides on where
     # it went. The step is held back a poll and must then be believed, not taken for
     # the object's new normal (a re-reference would never show the slip).
-    det = DriftSlipDetector(threshold_m=0.006, reference_samples=3)
-    belt_speed = 0.3
-    alarms = []
-    for k in range(20):
-        belt = belt_speed * k * T
-        offset = 0.2 + (step_m if k >= 8 else 0.0)
-        out = det.update(
-            now_s=k * T,
-            leading_m=offset + belt,
-            trailing_m=None,
-            belt_position_m=belt,
-            belt_speed_m_s=belt_speed,
-        )
-        if out.slipping:
-            alarms.append(k)
+    alarms = _alarms_on_offsets([0.2 + (step_m if k >= 8 else 0.0) for k in range(20)])
     assert alarms, "the slip was never seen"
     assert min(alarms) == 9  # the step held back one poll, then believed
 
 
 def test_drift_detector_still_drops_a_step_that_goes_back() -> None:
     # one reading 20 mm off, then back where it was: a transient, not a slip
-    det = DriftSlipDetector(threshold_m=0.006, reference_samples=3)
-    alarms = []
-    for k in range(20):
-        belt = 0.3 * k * T
-        offset = 0.2 + (0.02 if k == 8 else 0.0)
-        out = det.update(
-            now_s=k * T,
-            leading_m=offset + belt,
-            trailing_m=None,
-            belt_position_m=belt,
-            belt_speed_m_s=0.3,
-        )
-        if out.slipping:
-            alarms.append(k)
-    assert alarms == []
+    assert _alarms_on_offsets([0.2 + (0.02 if k == 8 else 0.0) for k in range(20)]) == []
