@@ -5,10 +5,10 @@
 # by 0 to 19 ticks of 2 ms (every phase of a poll period) for the scenarios below; a
 # verdict that holds only at some phases is not one to trust (docs/virtual-time.md,
 # "One phase per run"). `hilrig campaign campaigns/poll_phase.yaml --out out/phase
-# --time virtual`: 100 runs, about 8 minutes on a 2-core machine; ci/check runs it as its
-# last step. Put any scenario under `scenarios:` to sweep it; docs/virtual-time.md says
-# which shipped scenarios do not yet hold at every phase (Example 2's x0 = 145 mm slip
-# latency, Table IV's accuracy) and are therefore not here.
+# --time virtual`: 160 runs, about 10 minutes on a 2-core machine; ci/check runs it as
+# its last step. Put any scenario under `scenarios:` to sweep it; docs/virtual-time.md
+# says which shipped scenarios do not yet hold at every phase (Table IV's accuracy) and
+# are therefore not here.
 name: poll_phase
 description: Every phase of the 40 ms polls against the plant, for scenarios whose margins are a poll or less
 scenarios:
@@ -16,6 +16,7 @@ scenarios:
   - ../scenarios/faults/freeze_inputs.yaml
   - ../scenarios/faults/offset.yaml
   - ../scenarios/singulation/mixed_tc0_8.yaml
+  - ../scenarios/paper/example2_platform.yaml
   - ../scenarios/paper/example3_singulation.yaml
 time: virtual
 sweep:

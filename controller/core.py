@@ -940,6 +940,8 @@ class ControllerCore:
             # so there is no latency between them.
             surface = self._surface_step(now=now, reading=reading)
             channels = (("lah1", reading.lah1, surface, 0.0),)
+        # the belt reference read from the same image as the edges (see below)
+        same_image = self.config.slip.surface_reference is SurfaceReference.LAH2
         for name, pair, drive, latency_s in channels:
             channel = self._slip[name]
             if drive is None or pair is None:
@@ -969,6 +971,7 @@ class ControllerCore:
             if (
                 estimate.slipping
                 and channel.alarm_until_s is None
+                and not same_image
                 and (channel.pending_since_s is None or repeated)
             ):
                 # A first sample beyond the threshold may come from an image up to a poll
@@ -977,7 +980,14 @@ class ControllerCore:
                 # the belt by the belt's travel since.  Only the next image tells: a
                 # repeat of this one is stale (its edges are held back, and this sample
                 # is dropped), a fresh one that still shows slip confirms it.  The cost:
-                # a slip alarm is set one poll later than its first sample.
+                # a slip alarm is set one poll later than its first sample.  A surface
+                # that LAH2 measures is read from the same image as the edges: a stale
+                # image holds both back together and shows no drift, so there the first
+                # sample is alarmed at once.  (Until December 2026 it waited too, and a
+                # confirming sample taken while the platform ran fast, its quantization
+                # wide, could fall under the threshold and start the wait again: Example
+                # 2's slip at x0 = 145 mm was alarmed 229-249 ms after its onset at 6 of
+                # the 20 poll phases.)
                 channel.pending_since_s = now
                 estimate = replace(estimate, slipping=False)
             elif not estimate.slipping:

@@ -4,6 +4,7 @@ object against it (slip.surface_reference: lah2)."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 from hypothesis import given
@@ -44,9 +45,13 @@ def test_one_marker_out_of_range_keeps_the_position_continuous() -> None:
     assert tracker.epoch == 2
 
 
-def run_platform(*, slip_m: float) -> list[bool]:
+def run_platform(
+    *, slip_m: float, frozen_at_s: float | None = None, over_s: list[float] | None = None
+) -> list[bool]:
     """Broiler on LAH1 and two rods on LAH2 on an oscillating platform; the broiler
-    slips by ``slip_m`` over 0.1 s from t = 0.6 s."""
+    slips by ``slip_m`` over 0.1 s from t = 0.6 s.  ``frozen_at_s``: the gateway's image
+    freezes then (each poll after reads the image of that instant, LAH1 and LAH2 alike).
+    ``over_s`` collects the polls whose slip sample was beyond the threshold."""
     cfg = plant_config()
     cfg = cfg.model_copy(
         update={
@@ -56,11 +61,23 @@ def run_platform(*, slip_m: float) -> list[bool]:
         }
     )
     core = ControllerCore(config=cfg)
+    if over_s is not None:
+        detector = core._slip["lah1"].detector  # (no public accessor: the unit under test)
+        update = detector.update
+
+        def watched(**kw: Any) -> Any:
+            estimate = update(**kw)
+            if estimate.slipping:
+                over_s.append(kw["now_s"])
+            return estimate
+
+        detector.update = watched  # type: ignore[method-assign]
     alarms = []
     for k in range(40):
         now = k * T
-        x = 0.1 * math.cos(2 * math.pi * 1.9 * now)  # Example 2's 1.90 Hz
-        slip = slip_m * min(1.0, max(0.0, (now - 0.6) / 0.1))
+        taken_s = now if frozen_at_s is None else min(now, frozen_at_s)
+        x = platform_x_m(taken_s)
+        slip = slip_m * min(1.0, max(0.0, (taken_s - 0.6) / 0.1))
         front = 0.35 + x - slip
         rear = front - 0.28
         rod_down = 0.42 + x
@@ -82,6 +99,11 @@ def run_platform(*, slip_m: float) -> list[bool]:
     return alarms
 
 
+def platform_x_m(t_s: float) -> float:
+    """The platform's displacement (m): Example 2's 1.90 Hz, 0.1 m."""
+    return 0.1 * math.cos(2 * math.pi * 1.9 * t_s)
+
+
 def test_no_alarm_while_the_broiler_holds_on_the_platform() -> None:
     assert not any(run_platform(slip_m=0.0))
 
@@ -90,3 +112,31 @@ def test_a_slip_on_the_platform_is_detected() -> None:
     alarms = run_platform(slip_m=0.03)
     assert not any(alarms[:15])  # before the slip (t < 0.6 s)
     assert any(alarms[15:22])  # within about 0.2 s of its start
+
+
+def test_a_slip_on_the_platform_is_alarmed_at_its_first_sample_beyond_the_threshold() -> None:
+    """The surface is read from the same image as the broiler's edges, so a stale image
+    cannot show a drift, and the alarm does not wait for a confirming poll.  (Before
+    December 2026 it did: a confirming sample taken while the platform ran fast, its
+    quantization wide, could fall under the threshold, and Example 2's slip at x0 =
+    145 mm was alarmed up to 249 ms after its onset.)"""
+    over_s: list[float] = []
+    alarms = run_platform(slip_m=0.03, over_s=over_s)
+    assert over_s, "the slip was never beyond the threshold"
+    first = round(over_s[0] / T)
+    assert alarms[first], f"sample {over_s[0]:.2f} s beyond the threshold, alarm not set"
+    assert not any(alarms[:first])
+
+
+@pytest.mark.parametrize("frozen_at_s", [0.412, 0.628, 0.852])
+def test_an_image_frozen_since_the_previous_poll_raises_no_alarm_on_the_platform(
+    frozen_at_s: float,
+) -> None:
+    """The gateway freezes between two polls and answers with the image of then from the
+    next poll on: the broiler's edges and the rods that give the surface are as old as
+    each other, so no drift shows and no alarm may be raised, although a fresh surface
+    would put the stale edges beyond the threshold (measured here)."""
+    freeze_poll = math.ceil(frozen_at_s / T)
+    lag_m = abs(platform_x_m(freeze_poll * T) - platform_x_m(frozen_at_s))
+    assert lag_m > 0.01  # beyond the threshold and the quantization at that speed
+    assert not any(run_platform(slip_m=0.0, frozen_at_s=frozen_at_s))
