@@ -58,6 +58,9 @@ class FaultReaction:
     safe_state_at_s: float | None
     sensor_fault_at_s: float | None
     recovered_at_s: float | None
+    # instants a conveyor was left or commanded moving while the lamp showed the safe
+    # state (see :func:`moving_in_safe_state`)
+    moving_in_safe_state_at_s: tuple[float, ...] = ()
 
     def since_first_fault(self, at_s: float | None) -> float | None:
         if at_s is None or self.first_fault_s is None:
@@ -166,6 +169,7 @@ class RunFacts:
             "safe_state_at_s": f.safe_state_at_s,
             "sensor_fault_at_s": f.sensor_fault_at_s,
             "recovered_at_s": f.recovered_at_s,
+            "moving_in_safe_state_at_s": list(f.moving_in_safe_state_at_s),
             "poll_period_s": m.stats(self.timing.poll_periods_s),
             "gateway_response_s": m.stats(self.timing.gateway_response_s),
             "plant_lag_p99_s": self.timing.plant_lag_p99_s,
@@ -420,7 +424,87 @@ def fault_reaction(data: RunData) -> FaultReaction:
         safe_state_at_s=safe_at,
         sensor_fault_at_s=m.first_at_or_after(m.rising_edges(sensor), first),
         recovered_at_s=recovered,
+        moving_in_safe_state_at_s=moving_in_safe_state(data, safe, first_s=first),
     )
+
+
+# CiA 402 controlword: the drive runs its profile only in OPERATION ENABLED (switch on,
+# enable voltage, quick stop not asked, enable operation: bits 0-3 all set) without halt
+CW_ENABLE_OPERATION_BITS = 0x000F
+CW_HALT = 0x0100
+
+
+def moving_in_safe_state(
+    data: RunData, safe: list[tuple[float, bool]], *, first_s: float
+) -> tuple[float, ...]:
+    """Instants a conveyor was left moving, or commanded to move, on the bus while the
+    lamp showed the safe state after the first fault: the safe state a controller owes
+    is the line stopped, not a lamp.
+
+    Each time the lamp rises (at or after ``first_s``) until it falls (or the run ends),
+    each conveyor must be commanded to stand (target velocity 0, or a controlword that
+    takes it out of OPERATION ENABLED or halts it) from two poll periods after the rise
+    (the stop and the lamp go out in one poll, in either order) to two poll periods
+    before the fall (the recovery's restart and the lamp's clearing, likewise). Where a
+    fault kept the controller's frames to the conveyors off the bus when the lamp rose
+    (a bus-off, frames to them dropped or delayed), the check starts that long after
+    the fault's end instead; an episode too short to check is not judged. The command
+    in force at the check's start counts, and every change during it."""
+    cfg = data.config.can
+    grace_s = 2.0 * data.config.gateway.poll_period_s
+    nodes = (cfg.c1_node_id, cfg.c2_node_id)
+    # the frames that carry a conveyor's controlword and target (both PDO layouts)
+    cob_ids = frozenset(base + node for node in nodes for base in (0x200, 0x300, 0x600))
+    end_of_run_s = data.plan.scenario.duration_s
+    held = []
+    for fault in data.plan.scenario.faults:
+        after_s = fault.holds_frames_s(cob_ids)
+        if after_s is not None:
+            end_s = fault.end_s
+            held.append((fault.at_s, end_of_run_s if end_s is None else end_s + after_s))
+    timelines = [_standing_timeline(data, node) for node in nodes]
+    falls = m.falling_edges(safe)
+    moving: list[float] = []
+    for rise in m.rising_edges(safe):
+        if rise < first_s:
+            continue
+        fall = m.first_at_or_after(falls, rise)
+        check_from = rise + grace_s
+        for on_s, off_s in held:
+            if on_s <= check_from and off_s >= rise:
+                check_from = max(check_from, off_s + grace_s)
+        check_to = (end_of_run_s if fall is None else fall) - grace_s
+        if check_from >= check_to:
+            continue
+        for timeline in timelines:
+            standing_then = [s for t, s in timeline if t <= check_from]
+            if not standing_then or not standing_then[-1]:
+                moving.append(check_from)
+            moving += [t for t, standing in timeline if check_from < t < check_to and not standing]
+    return tuple(sorted(moving))
+
+
+def _standing_timeline(data: RunData, node_id: int) -> list[tuple[float, bool]]:
+    """(plant time, commanded to stand) at each target velocity or controlword sent to
+    a conveyor; before its first controlword the drive counts as enabled."""
+    targets = [(data.t(t), 0, v) for t, v in data.decoder.target_velocities(node_id)]
+    words = [(data.t(c.clock_s), 1, c.word) for c in data.decoder.controlwords(node_id, drum=False)]
+    events = sorted(targets + words)
+    target: int | None = None
+    word = CW_ENABLE_OPERATION_BITS
+    out: list[tuple[float, bool]] = []
+    for t, kind, value in events:
+        if kind == 0:
+            target = value
+        else:
+            word = value
+        enabled = word & CW_ENABLE_OPERATION_BITS == CW_ENABLE_OPERATION_BITS
+        standing = target == 0 or not enabled or bool(word & CW_HALT)
+        if out and out[-1][0] == t:
+            out[-1] = (t, standing)  # one frame carries both (RPDO1): its state after both
+        else:
+            out.append((t, standing))
+    return out
 
 
 def _earliest(*values: float | None) -> float | None:

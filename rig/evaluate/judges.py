@@ -191,10 +191,30 @@ def _reaction(
 
 
 def safe_state(e: SafeState, facts: RunFacts) -> Judgement:
+    """Its first sign (the lamp, or both conveyors commanded to 0) within ``within_s``
+    of the first fault, and the line held stopped on the bus while the lamp shows it (a
+    lamp over a running line is no safe state: rig.evaluate.facts.moving_in_safe_state)."""
     f = facts.faults
     latency = f.since_first_fault(f.safe_state_at_s)
-    return _reaction(
-        e, facts, name="latency", value_s=latency, missing="no safe state after the first fault"
+    moving = f.moving_in_safe_state_at_s
+    missing = "no safe state after the first fault"
+    note = _fault_note(facts, latency, missing)
+    if moving and not note:
+        note = f"a conveyor moving while the lamp showed the safe state ({moving[0]:.3f} s)"
+    return Judgement(
+        kind=e.kind,
+        measurements=(
+            _seconds("latency", latency, high=e.within_s),
+            Measurement(
+                name="conveyor_moving_while_lamp_on",
+                unit="1",
+                value=float(len(moving)),
+                high=0,
+                values=moving,
+            ),
+        ),
+        why=e.why,
+        note=note,
     )
 
 

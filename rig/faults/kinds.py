@@ -68,6 +68,13 @@ class FaultKind(StrictModel):
         """Plant time (s) the fault ends, None if it stays to the end of the run."""
         return None if self.duration_s is None else self.at_s + self.duration_s
 
+    def holds_frames_s(self, can_ids: frozenset[int]) -> float | None:
+        """None if this fault never keeps CAN frames with these ids from their
+        receivers; else how long after its end one sent while it acted can still be on
+        its way (s). A judge cannot ask a controller to have commanded anything over
+        those frames before then."""
+        return None
+
     def check(self, targets: FaultTargets) -> None:
         """Raise FaultError, before the run, if ``targets`` cannot carry this fault."""
         if self.group not in targets.groups:
@@ -336,6 +343,9 @@ class CanDropFault(_CanBusKind):
         rule = faults.drop_frames(rate=self.rate, can_ids=self.can_ids)
         return lambda: faults.remove(rule)
 
+    def holds_frames_s(self, can_ids: frozenset[int]) -> float | None:
+        return 0.0 if self.can_ids is None or not can_ids.isdisjoint(self.can_ids) else None
+
 
 class CanDelayFault(_CanBusKind):
     """Frames delivered ``delay_s`` (s) late; ``can_ids`` None: all ids."""
@@ -348,6 +358,10 @@ class CanDelayFault(_CanBusKind):
         faults = bus.faults
         rule = faults.delay_frames(delay_s=self.delay_s, can_ids=self.can_ids)
         return lambda: faults.remove(rule)
+
+    def holds_frames_s(self, can_ids: frozenset[int]) -> float | None:
+        held = self.can_ids is None or not can_ids.isdisjoint(self.can_ids)
+        return self.delay_s if held else None
 
 
 class CanSilenceFault(_CanBusKind):
@@ -375,6 +389,9 @@ class BusOffFault(_CanBusKind):
 
     def act(self, bus: BusFaultPort) -> None:
         bus.bus_off(duration_s=self.off_s)
+
+    def holds_frames_s(self, can_ids: frozenset[int]) -> float | None:
+        return 0.0
 
 
 # ---------------------------------------------------------------- drives

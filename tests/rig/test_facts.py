@@ -206,6 +206,89 @@ def test_a_fault_without_an_end_recovers_after_the_safe_state() -> None:
     assert f.recovered_at_s == 3.25
 
 
+# ---------------------------------------------------------------- the line stopped under the lamp
+# The lamp rises at 2.125 s and falls at 4.5 s; the check runs two poll periods (80 ms)
+# inside both ends: 2.205 .. 4.42 s.
+
+
+def lamp_episode(p: RunPlan, *frames: list[CanRecord], bus_off: bool = False) -> RunData:
+    """Running at 300/460 mm/s, a fault 2..4 s, the lamp on 2.125..4.5 s, and ``frames``."""
+    outputs = [lamp(p, 2.125, True), lamp(p, 4.5, False)]
+    can = [*conveyors(p, 0.5, 300, 460)]
+    for f in frames:
+        can.extend(f)
+    return handmade.run(p, faults=fault_on_2_off_4(), outputs=outputs, can=can)
+
+
+def test_the_line_stopped_under_the_lamp_is_the_safe_state() -> None:
+    p = handmade.plan()
+    f = fault_reaction(lamp_episode(p, conveyors(p, 2.125, 0, 0), conveyors(p, 4.5, 300, 460)))
+    assert f.safe_state_at_s == 2.125
+    assert f.moving_in_safe_state_at_s == ()
+
+
+def test_a_lamp_over_a_running_line_is_no_safe_state() -> None:
+    """A controller that lights the lamp and leaves both conveyors at their line speeds
+    (tests/rig/mutant_controller.py lamp_only): the lamp alone used to pass."""
+    p = handmade.plan()
+    f = fault_reaction(lamp_episode(p, conveyors(p, 2.125, 300, 460), conveyors(p, 3.0, 300, 460)))
+    assert f.safe_state_at_s == 2.125  # the lamp is the first sign, as before
+    assert f.moving_in_safe_state_at_s == (2.205, 2.205, 3.0, 3.0)
+
+
+def test_one_conveyor_left_running_is_no_safe_state() -> None:
+    p = handmade.plan()
+    f = fault_reaction(lamp_episode(p, conveyors(p, 2.125, 0, 460)))
+    assert f.moving_in_safe_state_at_s == (2.205,)
+
+
+def test_a_conveyor_restarted_while_the_lamp_is_on_is_no_safe_state() -> None:
+    p = handmade.plan()
+    f = fault_reaction(lamp_episode(p, conveyors(p, 2.125, 0, 0), conveyors(p, 3.5, None, 100)))
+    assert f.moving_in_safe_state_at_s == (3.5,)
+
+
+def test_a_controller_that_falls_silent_under_the_lamp_leaves_the_line_running() -> None:
+    """No frame after the lamp: the drives go on at the last target they were sent."""
+    p = handmade.plan()
+    assert fault_reaction(lamp_episode(p)).moving_in_safe_state_at_s == (2.205, 2.205)
+
+
+def test_the_stop_may_come_within_two_polls_of_the_lamp_and_the_restart_as_it_falls() -> None:
+    p = handmade.plan()
+    f = fault_reaction(lamp_episode(p, conveyors(p, 2.1875, 0, 0), conveyors(p, 4.4375, 300, 460)))
+    assert f.moving_in_safe_state_at_s == ()
+    late = fault_reaction(lamp_episode(p, conveyors(p, 2.25, 0, 0)))
+    assert late.moving_in_safe_state_at_s == (2.205, 2.205)
+
+
+def test_a_conveyor_taken_out_of_operation_enabled_stands_whatever_its_target() -> None:
+    import struct
+
+    p = handmade.plan()
+    cfg = p.controller.can
+    for word in (0x0007, 0x0006, 0x000B, 0x010F):  # disable operation, shutdown, quick stop, halt
+        frames = [
+            handmade.can(2.125, 0x200 + node, struct.pack("<Hi", word, 300))
+            for node in (cfg.c1_node_id, cfg.c2_node_id)
+        ]
+        assert fault_reaction(lamp_episode(p, frames)).moving_in_safe_state_at_s == (), hex(word)
+
+
+def test_while_the_bus_is_off_the_stop_is_owed_from_its_return() -> None:
+    """bus_off 2.0 .. 3.0 s: no frame can reach the drives; the stop sent once the bus is
+    back (3.0 s) is in time, and a controller that then sends its line speeds is not."""
+    p = handmade.plan(faults=[{"kind": "bus_off", "off_s": 1.0, "at_s": 2.0}])
+    stopped = fault_reaction(lamp_episode(p, conveyors(p, 3.0, 0, 0)))
+    assert stopped.moving_in_safe_state_at_s == ()
+    running = fault_reaction(lamp_episode(p, conveyors(p, 3.0, 300, 460)))
+    assert running.moving_in_safe_state_at_s == (3.08, 3.08)
+    # without the bus-off the same stop at 3.0 s is late
+    p_up = handmade.plan()
+    late = fault_reaction(lamp_episode(p_up, conveyors(p_up, 3.0, 0, 0)))
+    assert late.moving_in_safe_state_at_s == (2.205, 2.205)
+
+
 def test_several_faults_run_from_the_first_start_to_the_last_end() -> None:
     p = handmade.plan()
     events = [

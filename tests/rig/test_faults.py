@@ -720,3 +720,31 @@ def test_faults_on_what_the_rig_does_not_have_are_refused_before_the_run(rig: Ri
     )
     with pytest.raises(FaultError, match="signal lav_trailing feeds no channel"):
         FaultScheduler([broken], targets=FaultTargets(gateway=gateway, clock=rig.clock))
+
+
+# ---------------------------------------------------------------- frames held off the bus
+
+
+RPDO_C1 = frozenset({0x201})
+
+
+@pytest.mark.parametrize(
+    ("fields", "held_s"),
+    [
+        ({"kind": "bus_off", "off_s": 1.0}, 0.0),
+        ({"kind": "can_drop", "rate": 0.5}, 0.0),
+        ({"kind": "can_drop", "rate": 1.0, "can_ids": [0x201, 0x181]}, 0.0),
+        ({"kind": "can_drop", "rate": 1.0, "can_ids": [0x181]}, None),
+        ({"kind": "can_delay", "delay_s": 0.3}, 0.3),
+        ({"kind": "can_delay", "delay_s": 0.3, "can_ids": [0x181, 0x281]}, None),
+        ({"kind": "can_silence", "node": 1}, None),  # the node's own frames, not the master's
+        ({"kind": "drive_trip", "node": 1, "cause": "overcurrent"}, None),
+        ({"kind": "wire_break", "signal": "lah1_leading"}, None),
+    ],
+)
+def test_which_faults_can_keep_the_controllers_frames_from_a_drive(
+    fields: dict[str, Any], held_s: float | None
+) -> None:
+    """rig.evaluate.facts.moving_in_safe_state owes no stop over frames a fault holds."""
+    fault = FAULT_ADAPTER.validate_python({"at_s": 1.0, **fields})
+    assert fault.holds_frames_s(RPDO_C1) == held_s

@@ -62,7 +62,7 @@ NO_FAULT = FaultReaction(
 )
 
 
-def faults(**fields: float | None) -> FaultReaction:
+def faults(**fields: Any) -> FaultReaction:
     """A fault on at 2 s and off at 4 s, and whatever the controller did (``fields``)."""
     return replace(NO_FAULT, **{"first_fault_s": 2.0, "last_fault_off_s": 4.0, **fields})
 
@@ -370,10 +370,27 @@ def test_fault_reaction_within_the_limit(
     assert measured(never, "latency").value is None
     assert never.note == missing
     # no fault switched on at all: nothing was shown, even if the lamp lit
-    no_fault = judge(e, facts(faults=replace(NO_FAULT, **{field: 2.0})))
+    shown: dict[str, Any] = {field: 2.0}
+    no_fault = judge(e, facts(faults=replace(NO_FAULT, **shown)))
     assert not no_fault.passed
     assert no_fault.note == "no fault was switched on"
     assert not judge(e, facts()).passed
+
+
+def test_a_safe_state_lamp_over_a_moving_line_fails_in_time_or_not() -> None:
+    """The lamp in time, but a conveyor left or commanded moving while it was on
+    (rig.evaluate.facts.moving_in_safe_state): no safe state."""
+    e = SafeState(kind="safe_state", within_s=0.25)
+    stopped = judge(e, facts(faults=faults(safe_state_at_s=2.125)))
+    assert stopped.passed
+    assert measured(stopped, "conveyor_moving_while_lamp_on").value == 0
+    moving = judge(
+        e, facts(faults=faults(safe_state_at_s=2.125, moving_in_safe_state_at_s=(2.205, 3.0)))
+    )
+    assert not moving.passed
+    assert measured(moving, "conveyor_moving_while_lamp_on").value == 2
+    assert measured(moving, "conveyor_moving_while_lamp_on").values == (2.205, 3.0)
+    assert "2.205 s" in moving.note
 
 
 def _literal(model: type[BaseModel]) -> str:
