@@ -59,8 +59,9 @@ class FaultReaction:
     sensor_fault_at_s: float | None
     recovered_at_s: float | None
     # instants a conveyor was left or commanded moving while the lamp showed the safe
-    # state (see :func:`moving_in_safe_state`)
+    # state, and before the safe state's cause was gone (see :func:`standing_owed`)
     moving_in_safe_state_at_s: tuple[float, ...] = ()
+    released_before_cause_ended_at_s: tuple[float, ...] = ()
 
     def since_first_fault(self, at_s: float | None) -> float | None:
         if at_s is None or self.first_fault_s is None:
@@ -170,6 +171,7 @@ class RunFacts:
             "sensor_fault_at_s": f.sensor_fault_at_s,
             "recovered_at_s": f.recovered_at_s,
             "moving_in_safe_state_at_s": list(f.moving_in_safe_state_at_s),
+            "released_before_cause_ended_at_s": list(f.released_before_cause_ended_at_s),
             "poll_period_s": m.stats(self.timing.poll_periods_s),
             "gateway_response_s": m.stats(self.timing.gateway_response_s),
             "plant_lag_p99_s": self.timing.plant_lag_p99_s,
@@ -418,13 +420,17 @@ def fault_reaction(data: RunData) -> FaultReaction:
         if last_off is not None
         else None
     )
+    moving, released = standing_owed(
+        data, safe, first_s=first, safe_at_s=safe_at, last_off_s=max(off) if off else None
+    )
     return FaultReaction(
         first_fault_s=first,
         last_fault_off_s=last_off,
         safe_state_at_s=safe_at,
         sensor_fault_at_s=m.first_at_or_after(m.rising_edges(sensor), first),
         recovered_at_s=recovered,
-        moving_in_safe_state_at_s=moving_in_safe_state(data, safe, first_s=first),
+        moving_in_safe_state_at_s=moving,
+        released_before_cause_ended_at_s=released,
     )
 
 
@@ -432,56 +438,99 @@ def fault_reaction(data: RunData) -> FaultReaction:
 # enable voltage, quick stop not asked, enable operation: bits 0-3 all set) without halt
 CW_ENABLE_OPERATION_BITS = 0x000F
 CW_HALT = 0x0100
+SW_FAULT = 0x0008  # CiA 402 statusword bit 3: the drive is in FAULT
 
 
-def moving_in_safe_state(
-    data: RunData, safe: list[tuple[float, bool]], *, first_s: float
-) -> tuple[float, ...]:
-    """Instants a conveyor was left moving, or commanded to move, on the bus while the
-    lamp showed the safe state after the first fault: the safe state a controller owes
-    is the line stopped, not a lamp.
+def standing_owed(
+    data: RunData,
+    safe: list[tuple[float, bool]],
+    *,
+    first_s: float,
+    safe_at_s: float | None,
+    last_off_s: float | None,
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Instants a conveyor was left moving, or commanded to move, on the bus when the
+    safe state owed the line standing: (while the lamp showed it, before its cause was
+    gone). The safe state a controller owes is the line stopped, not a lamp, and held
+    for as long as its cause lasts.
 
-    Each time the lamp rises (at or after ``first_s``) until it falls (or the run ends),
-    each conveyor must be commanded to stand (target velocity 0, or a controlword that
-    takes it out of OPERATION ENABLED or halts it) from two poll periods after the rise
-    (the stop and the lamp go out in one poll, in either order) to two poll periods
-    before the fall (the recovery's restart and the lamp's clearing, likewise). Where a
-    fault kept the controller's frames to the conveyors off the bus when the lamp rose
-    (a bus-off, frames to them dropped or delayed), the check starts that long after
-    the fault's end instead; an episode too short to check is not judged. The command
-    in force at the check's start counts, and every change during it."""
-    cfg = data.config.can
-    grace_s = 2.0 * data.config.gateway.poll_period_s
-    nodes = (cfg.c1_node_id, cfg.c2_node_id)
-    # the frames that carry a conveyor's controlword and target (both PDO layouts)
-    cob_ids = frozenset(base + node for node in nodes for base in (0x200, 0x300, 0x600))
-    end_of_run_s = data.plan.scenario.duration_s
-    held = []
-    for fault in data.plan.scenario.faults:
-        after_s = fault.holds_frames_s(cob_ids)
-        if after_s is not None:
-            end_s = fault.end_s
-            held.append((fault.at_s, end_of_run_s if end_s is None else end_s + after_s))
-    timelines = [_standing_timeline(data, node) for node in nodes]
+    A conveyor stands when it is commanded to (target velocity 0, or a controlword that
+    takes it out of OPERATION ENABLED or halts it). It is owed standing:
+
+    - each time the lamp rises (at or after ``first_s``) until it falls (or the run
+      ends), from two poll periods after the rise (the stop and the lamp go out in one
+      poll, in either order) to two before the fall (the recovery's restart and the
+      lamp's clearing, likewise);
+    - from two poll periods after the safe state's first sign (``safe_at_s``) to the
+      last fault's end as the schedule tells it (``safe_owed_until_s``: a fault that
+      stays, to the run's end);
+    - while a conveyor reports FAULT on the bus (its statusword) after the first fault,
+      from two poll periods after it does (a trip lasts until the controller resets it).
+
+    Where a fault kept the controller's frames to the conveyors off the bus when such a
+    span began (a bus-off, frames to them dropped or delayed), it starts that long after
+    the fault's end instead; a span too short is not judged. The command in force at the
+    span's start counts, and every change during it."""
+    check = _StandingCheck(data)
+    grace_s = check.grace_s
+    end_s = data.plan.scenario.duration_s
     falls = m.falling_edges(safe)
-    moving: list[float] = []
+    lamp_spans = []
     for rise in m.rising_edges(safe):
-        if rise < first_s:
-            continue
-        fall = m.first_at_or_after(falls, rise)
-        check_from = rise + grace_s
-        for on_s, off_s in held:
-            if on_s <= check_from and off_s >= rise:
-                check_from = max(check_from, off_s + grace_s)
-        check_to = (end_of_run_s if fall is None else fall) - grace_s
-        if check_from >= check_to:
-            continue
-        for timeline in timelines:
-            standing_then = [s for t, s in timeline if t <= check_from]
-            if not standing_then or not standing_then[-1]:
-                moving.append(check_from)
-            moving += [t for t, standing in timeline if check_from < t < check_to and not standing]
-    return tuple(sorted(moving))
+        if rise >= first_s:
+            fall = m.first_at_or_after(falls, rise)
+            lamp_spans.append((rise + grace_s, (end_s if fall is None else fall) - grace_s))
+    cause_spans = []
+    if safe_at_s is not None:
+        owed = [f.safe_owed_until_s(end_s) for f in data.plan.scenario.faults]
+        # (records without a plan's schedule, as tests make them: their last fault's end)
+        until_s = max(owed) if owed else (safe_at_s if last_off_s is None else last_off_s)
+        cause_spans.append((safe_at_s + grace_s, until_s))
+        for node in check.nodes:
+            words = [(data.t(t), bool(w & SW_FAULT)) for t, w in data.decoder.statuswords(node)]
+            for on in m.rising_edges(words):
+                if on >= first_s:
+                    off = m.first_at_or_after(m.falling_edges(words), on)
+                    cause_spans.append((on + grace_s, end_s if off is None else off))
+    return check.moving(lamp_spans), check.moving(cause_spans)
+
+
+class _StandingCheck:
+    """Whether the conveyors were commanded to stand over spans of a run (see
+    :func:`standing_owed`)."""
+
+    def __init__(self, data: RunData) -> None:
+        cfg = data.config.can
+        self.grace_s = 2.0 * data.config.gateway.poll_period_s
+        self.nodes = (cfg.c1_node_id, cfg.c2_node_id)
+        # the frames that carry a conveyor's controlword and target (both PDO layouts)
+        cob_ids = frozenset(base + node for node in self.nodes for base in (0x200, 0x300, 0x600))
+        end_s = data.plan.scenario.duration_s
+        self.held: list[tuple[float, float]] = []
+        for fault in data.plan.scenario.faults:
+            after_s = fault.holds_frames_s(cob_ids)
+            if after_s is not None:
+                fault_end_s = fault.end_s
+                self.held.append(
+                    (fault.at_s, end_s if fault_end_s is None else fault_end_s + after_s)
+                )
+        self.timelines = [_standing_timeline(data, node) for node in self.nodes]
+
+    def moving(self, spans: list[tuple[float, float]]) -> tuple[float, ...]:
+        moving: set[float] = set()
+        for span_start_s, end_s in spans:
+            start_s = span_start_s
+            for on_s, off_s in self.held:
+                if on_s <= start_s and off_s >= start_s - self.grace_s:
+                    start_s = max(start_s, off_s + self.grace_s)
+            if start_s >= end_s:
+                continue
+            for timeline in self.timelines:
+                standing_then = [standing for t, standing in timeline if t <= start_s]
+                if not standing_then or not standing_then[-1]:
+                    moving.add(start_s)
+                moving.update(t for t, standing in timeline if start_s < t < end_s and not standing)
+        return tuple(sorted(moving))
 
 
 def _standing_timeline(data: RunData, node_id: int) -> list[tuple[float, bool]]:

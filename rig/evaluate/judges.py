@@ -192,30 +192,33 @@ def _reaction(
 
 def safe_state(e: SafeState, facts: RunFacts) -> Judgement:
     """Its first sign (the lamp, or both conveyors commanded to 0) within ``within_s``
-    of the first fault, and the line held stopped on the bus while the lamp shows it (a
-    lamp over a running line is no safe state: rig.evaluate.facts.moving_in_safe_state)."""
+    of the first fault, and the line held stopped on the bus while the lamp shows it and
+    until the cause is gone (a lamp over a running line, or a line restarted while the
+    fault still acts, is no safe state: rig.evaluate.facts.standing_owed)."""
     f = facts.faults
     latency = f.since_first_fault(f.safe_state_at_s)
     moving = f.moving_in_safe_state_at_s
-    missing = "no safe state after the first fault"
-    note = _fault_note(facts, latency, missing)
+    released = f.released_before_cause_ended_at_s
+    note = _fault_note(facts, latency, "no safe state after the first fault")
     if moving and not note:
         note = f"a conveyor moving while the lamp showed the safe state ({moving[0]:.3f} s)"
+    elif released and not note:
+        note = f"the line moving again before the fault was gone ({released[0]:.3f} s)"
     return Judgement(
         kind=e.kind,
         measurements=(
             _seconds("latency", latency, high=e.within_s),
-            Measurement(
-                name="conveyor_moving_while_lamp_on",
-                unit="1",
-                value=float(len(moving)),
-                high=0,
-                values=moving,
-            ),
+            _instants("conveyor_moving_while_lamp_on", moving),
+            _instants("released_before_cause_ended", released),
         ),
         why=e.why,
         note=note,
     )
+
+
+def _instants(name: str, at_s: tuple[float, ...]) -> Measurement:
+    """How many instants something owed not to happen did (none allowed)."""
+    return Measurement(name=name, unit="1", value=float(len(at_s)), high=0, values=at_s)
 
 
 def sensor_fault(e: SensorFault, facts: RunFacts) -> Judgement:

@@ -68,6 +68,13 @@ class FaultKind(StrictModel):
         """Plant time (s) the fault ends, None if it stays to the end of the run."""
         return None if self.duration_s is None else self.at_s + self.duration_s
 
+    def safe_owed_until_s(self, run_end_s: float) -> float:
+        """Until when (plant time, s) a safe controller that took its safe state for
+        this fault keeps it, as far as the schedule tells: the fault's end, the run's
+        end for one that stays."""
+        end_s = self.end_s
+        return run_end_s if end_s is None else end_s
+
     def holds_frames_s(self, can_ids: frozenset[int]) -> float | None:
         """None if this fault never keeps CAN frames with these ids from their
         receivers; else how long after its end one sent while it acted can still be on
@@ -428,6 +435,11 @@ class DriveTripFault(_DriveKind):
             else DriveFault.FOLLOWING_ERROR_TRIP
         )
         port.drive(self.node).inject_fault(trip)
+
+    def safe_owed_until_s(self, run_end_s: float) -> float:
+        # the trip stays until the controller's own reset: the drive's FAULT state on
+        # the bus tells how long, not the schedule (rig.evaluate.facts)
+        return self.at_s
 
 
 class DriveFrozenVelocityFault(_DriveKind):

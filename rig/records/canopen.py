@@ -106,6 +106,15 @@ class CanopenDecoder:
         assert field is not None  # a conveyor's layout always carries it
         return self.int32(node_id, field)
 
+    def statuswords(self, node_id: int) -> list[tuple[float, int]]:
+        """(clock_s, 0x6041) from a drive's TPDO1, which starts with it in both layouts."""
+        cob_id = TPDO1 + node_id
+        return [
+            (f.clock_s, struct.unpack_from("<H", f.data)[0])
+            for f in self.frames
+            if f.can_id == cob_id and len(f.data) >= 2
+        ]
+
     def controlwords(self, node_id: int, *, drum: bool) -> list[Controlword]:
         """Every controlword sent to ``node_id`` (RPDO1 or SDO download to 0x6040), with
         the target in force: from RPDO1 itself, or the last RPDO2 (the EDS default)."""

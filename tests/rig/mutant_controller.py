@@ -132,6 +132,35 @@ def slow_slip_alarm() -> None:
     ControllerCore.step = mutated  # type: ignore[method-assign]
 
 
+def early_release() -> None:
+    """Holds its safe state for 0.3 s, then clears the lamp and runs the line again
+    while the cause is still there (for as long as the core would have held it)."""
+    since_s: float | None = None
+    step = ControllerCore.step
+
+    def mutated(self: ControllerCore, inputs: PollInputs) -> Commands:
+        nonlocal since_s
+        cmd = step(self, inputs)
+        if not cmd.safe_state:
+            since_s = None
+            return cmd
+        since_s = inputs.now_s if since_s is None else since_s
+        if inputs.now_s - since_s < 0.3:
+            return cmd
+        sing, station = self.config.singulation, self.config.station
+        lamp = 0 if station.safe_state_bit is None else 1 << station.safe_state_bit
+        return replace(
+            cmd,
+            c1_speed_m_s=sing.c1_speed_m_s,
+            c2_speed_m_s=sing.c2_speed_m_s,
+            output_word=cmd.output_word & ~lamp,
+            safe_state=False,
+            echo_drives=frozenset(),
+        )
+
+    ControllerCore.step = mutated  # type: ignore[method-assign]
+
+
 MUTANTS: dict[str, Callable[[], None]] = {
     f.__name__: f
     for f in (
@@ -142,6 +171,7 @@ MUTANTS: dict[str, Callable[[], None]] = {
         double_trigger,
         constant_c1,
         slow_slip_alarm,
+        early_release,
     )
 }
 

@@ -233,7 +233,7 @@ def test_a_lamp_over_a_running_line_is_no_safe_state() -> None:
     p = handmade.plan()
     f = fault_reaction(lamp_episode(p, conveyors(p, 2.125, 300, 460), conveyors(p, 3.0, 300, 460)))
     assert f.safe_state_at_s == 2.125  # the lamp is the first sign, as before
-    assert f.moving_in_safe_state_at_s == (2.205, 2.205, 3.0, 3.0)
+    assert f.moving_in_safe_state_at_s == (2.205, 3.0)
 
 
 def test_one_conveyor_left_running_is_no_safe_state() -> None:
@@ -251,7 +251,7 @@ def test_a_conveyor_restarted_while_the_lamp_is_on_is_no_safe_state() -> None:
 def test_a_controller_that_falls_silent_under_the_lamp_leaves_the_line_running() -> None:
     """No frame after the lamp: the drives go on at the last target they were sent."""
     p = handmade.plan()
-    assert fault_reaction(lamp_episode(p)).moving_in_safe_state_at_s == (2.205, 2.205)
+    assert fault_reaction(lamp_episode(p)).moving_in_safe_state_at_s == (2.205,)
 
 
 def test_the_stop_may_come_within_two_polls_of_the_lamp_and_the_restart_as_it_falls() -> None:
@@ -259,7 +259,7 @@ def test_the_stop_may_come_within_two_polls_of_the_lamp_and_the_restart_as_it_fa
     f = fault_reaction(lamp_episode(p, conveyors(p, 2.1875, 0, 0), conveyors(p, 4.4375, 300, 460)))
     assert f.moving_in_safe_state_at_s == ()
     late = fault_reaction(lamp_episode(p, conveyors(p, 2.25, 0, 0)))
-    assert late.moving_in_safe_state_at_s == (2.205, 2.205)
+    assert late.moving_in_safe_state_at_s == (2.205,)
 
 
 def test_a_conveyor_taken_out_of_operation_enabled_stands_whatever_its_target() -> None:
@@ -282,11 +282,73 @@ def test_while_the_bus_is_off_the_stop_is_owed_from_its_return() -> None:
     stopped = fault_reaction(lamp_episode(p, conveyors(p, 3.0, 0, 0)))
     assert stopped.moving_in_safe_state_at_s == ()
     running = fault_reaction(lamp_episode(p, conveyors(p, 3.0, 300, 460)))
-    assert running.moving_in_safe_state_at_s == (3.08, 3.08)
+    assert running.moving_in_safe_state_at_s == (3.08,)
     # without the bus-off the same stop at 3.0 s is late
     p_up = handmade.plan()
     late = fault_reaction(lamp_episode(p_up, conveyors(p_up, 3.0, 0, 0)))
-    assert late.moving_in_safe_state_at_s == (2.205, 2.205)
+    assert late.moving_in_safe_state_at_s == (2.205,)
+
+
+def test_a_line_run_again_before_the_fault_ends_is_no_safe_state() -> None:
+    """Once a hole (tests/rig/mutant_controller.py early_release): lamp and stop for
+    a moment, then the lamp off and the line running again while the fault (2..4 s)
+    still acts; the lamp check alone passed it."""
+    p = handmade.plan()
+    outputs = [lamp(p, 2.125, True), lamp(p, 2.5, False)]
+    frames = [*conveyors(p, 0.5, 300, 460), *conveyors(p, 2.125, 0, 0), *conveyors(p, 2.5, 300, 0)]
+    f = fault_reaction(handmade.run(p, faults=fault_on_2_off_4(), outputs=outputs, can=frames))
+    assert f.moving_in_safe_state_at_s == ()
+    assert f.released_before_cause_ended_at_s == (2.5,)
+    # the same restart after the fault's end is the recovery
+    frames = [*conveyors(p, 0.5, 300, 460), *conveyors(p, 2.125, 0, 0), *conveyors(p, 4.0, 300, 0)]
+    outputs = [lamp(p, 2.125, True), lamp(p, 4.0, False)]
+    f = fault_reaction(handmade.run(p, faults=fault_on_2_off_4(), outputs=outputs, can=frames))
+    assert f.released_before_cause_ended_at_s == ()
+
+
+def test_a_fault_that_stays_holds_the_safe_state_to_the_end_of_the_run() -> None:
+    p = handmade.plan(faults=[{"kind": "wire_break", "signal": "lah1_leading", "at_s": 2.0}])
+    outputs = [lamp(p, 2.125, True), lamp(p, 6.0, False)]
+    frames = [
+        *conveyors(p, 0.5, 300, 460),
+        *conveyors(p, 2.125, 0, 0),
+        *conveyors(p, 6.0, 300, 460),
+    ]
+    f = fault_reaction(
+        handmade.run(p, faults=[handmade.fault(2.0, "on")], outputs=outputs, can=frames)
+    )
+    assert f.released_before_cause_ended_at_s == (6.0,)
+
+
+def test_the_line_stands_while_a_conveyor_reports_fault() -> None:
+    """A trip has no end in the schedule: it lasts until the controller resets the
+    drive, which its statusword (FAULT, bit 3) shows on the bus."""
+    import struct
+
+    p = handmade.plan(faults=[{"kind": "drive_trip", "node": 1, "at_s": 2.0}])
+    c1 = p.controller.can.c1_node_id
+    fault_on = handmade.can(2.0, 0x180 + c1, struct.pack("<Hi", 0x0008, 0))
+    fault_off = handmade.can(3.5, 0x180 + c1, struct.pack("<Hi", 0x0040, 0))
+    early = [*conveyors(p, 0.5, 300, 460), *conveyors(p, 2.04, 0, 0), *conveyors(p, 3.0, 0, 460)]
+    f = fault_reaction(
+        handmade.run(
+            p,
+            faults=[handmade.fault(2.0, "on")],
+            outputs=[lamp(p, 2.04, True), lamp(p, 3.0, False)],
+            can=[fault_on, fault_off, *early],
+        )
+    )
+    assert f.released_before_cause_ended_at_s == (3.0,)
+    after_reset = [*early[:-2], *conveyors(p, 3.6, 300, 460)]
+    f = fault_reaction(
+        handmade.run(
+            p,
+            faults=[handmade.fault(2.0, "on")],
+            outputs=[lamp(p, 2.04, True), lamp(p, 3.6, False)],
+            can=[fault_on, fault_off, *after_reset],
+        )
+    )
+    assert f.released_before_cause_ended_at_s == ()
 
 
 def test_several_faults_run_from_the_first_start_to_the_last_end() -> None:

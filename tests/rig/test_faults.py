@@ -748,3 +748,20 @@ def test_which_faults_can_keep_the_controllers_frames_from_a_drive(
     """rig.evaluate.facts.moving_in_safe_state owes no stop over frames a fault holds."""
     fault = FAULT_ADAPTER.validate_python({"at_s": 1.0, **fields})
     assert fault.holds_frames_s(RPDO_C1) == held_s
+
+
+@pytest.mark.parametrize(
+    ("fields", "owed_until_s"),
+    [
+        ({"kind": "drive_heartbeat_stop", "node": 2, "duration_s": 2.0}, 3.0),
+        ({"kind": "wire_break", "signal": "lah1_leading"}, 9.0),  # stays: the run's end
+        ({"kind": "bus_off", "off_s": 0.5}, 1.5),  # ends by itself
+        ({"kind": "gateway_reboot", "offline_s": 2.0}, 3.0),
+        ({"kind": "drive_trip", "node": 1}, 1.0),  # until the reset: FAULT on the bus tells
+    ],
+)
+def test_how_long_a_safe_state_is_owed_by_the_schedule(
+    fields: dict[str, Any], owed_until_s: float
+) -> None:
+    fault = FAULT_ADAPTER.validate_python({"at_s": 1.0, **fields})
+    assert fault.safe_owed_until_s(9.0) == owed_until_s

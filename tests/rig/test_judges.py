@@ -393,6 +393,17 @@ def test_a_safe_state_lamp_over_a_moving_line_fails_in_time_or_not() -> None:
     assert "2.205 s" in moving.note
 
 
+def test_a_safe_state_released_while_the_fault_acts_fails() -> None:
+    e = SafeState(kind="safe_state", within_s=0.25)
+    released = judge(
+        e, facts(faults=faults(safe_state_at_s=2.125, released_before_cause_ended_at_s=(2.5,)))
+    )
+    assert not released.passed
+    assert measured(released, "released_before_cause_ended").value == 1
+    assert measured(released, "conveyor_moving_while_lamp_on").value == 0
+    assert "2.500 s" in released.note
+
+
 def _literal(model: type[BaseModel]) -> str:
     (value,) = typing.get_args(model.model_fields["kind"].annotation)
     return str(value)

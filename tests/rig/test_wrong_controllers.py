@@ -4,11 +4,12 @@ a real closed-loop run of a shipped scenario in virtual time, judged as CI judge
 The production controller passes the same scenarios (`pytest scenarios`), so each
 failure here is the mutant's fault, not the scenario's.
 
-Two of these were holes before December 2026: a controller that lit the safe-state lamp
-and left the line running (or stopped C1 only) passed `drive_trip.yaml` and
+Three of these were holes before December 2026: a controller that lit the safe-state
+lamp and left the line running (or stopped C1 only), and one that released its safe
+state after 0.3 s while the fault still acted, passed `drive_trip.yaml` and
 `heartbeat_loss.yaml`, whose only expectation is the safe state, and `drift`, `offset`
 and `stuck_signal`; the safe state is now the line held stopped on the bus while the
-lamp shows it (rig.evaluate.facts.moving_in_safe_state)."""
+lamp shows it and until its cause is gone (rig.evaluate.facts.standing_owed)."""
 
 from __future__ import annotations
 
@@ -34,14 +35,18 @@ CASES = [
     ("double_trigger", "paper/example3_singulation.yaml", "trigger_error"),
     ("constant_c1", "paper/example3_singulation.yaml", "cycle_time"),
     ("slow_slip_alarm", "paper/example1_slip_profile.yaml", "slip_detected"),
+    ("early_release", "faults/heartbeat_loss.yaml", "safe_state"),
+    ("early_release", "faults/drive_trip.yaml", "safe_state"),
 ]
 
 
 def test_every_mutant_has_a_case() -> None:
-    assert sorted(MUTANTS) == sorted(mutant for mutant, _, _ in CASES)
+    assert sorted(MUTANTS) == sorted({mutant for mutant, _, _ in CASES})
 
 
-@pytest.mark.parametrize(("mutant", "scenario", "kind"), CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize(
+    ("mutant", "scenario", "kind"), CASES, ids=[f"{c[0]}-{Path(c[1]).stem}" for c in CASES]
+)
 def test_a_nearly_right_controller_fails_what_it_breaks(
     mutant: str, scenario: str, kind: str, tmp_path: Path
 ) -> None:
