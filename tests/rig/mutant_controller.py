@@ -111,6 +111,17 @@ def constant_c1() -> None:
     _patch_step(change)
 
 
+def constant_c2() -> None:
+    """C2 runs at its line speed whatever the pitch: no pitch control on C2."""
+
+    def change(core: ControllerCore, cmd: Commands) -> Commands:
+        if cmd.safe_state or cmd.c2_speed_m_s == 0.0:
+            return cmd
+        return replace(cmd, c2_speed_m_s=core.config.singulation.c2_speed_m_s)
+
+    _patch_step(change)
+
+
 def slow_slip_alarm() -> None:
     """do0 follows the slip alarm 0.3 s late: it is lit from 0.3 s after the core
     first set it, for as long as the core holds it then."""
@@ -170,6 +181,7 @@ MUTANTS: dict[str, Callable[[], None]] = {
         late_trigger,
         double_trigger,
         constant_c1,
+        constant_c2,
         slow_slip_alarm,
         early_release,
     )

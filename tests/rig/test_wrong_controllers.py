@@ -34,6 +34,7 @@ CASES = [
     ("late_trigger", "paper/example3_singulation.yaml", "trigger_error"),
     ("double_trigger", "paper/example3_singulation.yaml", "trigger_error"),
     ("constant_c1", "paper/example3_singulation.yaml", "cycle_time"),
+    ("constant_c2", "singulation/c2_pitch_tc1_0.yaml", "c2_pitch"),
     ("slow_slip_alarm", "paper/example1_slip_profile.yaml", "slip_detected"),
     ("early_release", "faults/heartbeat_loss.yaml", "safe_state"),
     ("early_release", "faults/drive_trip.yaml", "safe_state"),
