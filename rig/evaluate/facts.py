@@ -255,8 +255,11 @@ def trigger_instants(data: RunData) -> list[float]:
 
 
 def conveyor_stop_instants(data: RunData) -> tuple[list[float], list[float]]:
-    """Instants both conveyors became commanded to 0, and instants either was commanded
-    to move again after such a stop."""
+    """Instants both conveyors became commanded to 0, and instants the line was running
+    again after such a stop: both conveyors commanded to move (the later of the two
+    commands). One conveyor started alone is no restart of the line (until December 2026
+    it was, and a controller that recovered with C1 only, C2 left standing, passed
+    every fault scenario's recovery)."""
     cfg = data.config.can
     events = sorted(
         [(data.t(t), 1, v) for t, v in data.decoder.target_velocities(cfg.c1_node_id)]
@@ -268,11 +271,10 @@ def conveyor_stop_instants(data: RunData) -> tuple[list[float], list[float]]:
     restarts: list[float] = []
     for t, node, v in events:
         current[node] = v
-        both_zero = current[1] == 0 and current[2] == 0
-        if both_zero and not stopped:
+        if current[1] == 0 and current[2] == 0 and not stopped:
             stops.append(t)
             stopped = True
-        elif stopped and v != 0:
+        elif stopped and current[1] not in (0, None) and current[2] not in (0, None):
             restarts.append(t)
             stopped = False
     return stops, restarts

@@ -77,6 +77,18 @@ def never_restarts() -> None:
     _patch_step(change)
 
 
+def restarts_c1_only() -> None:
+    """Recovers from its first safe state with C1 only: C2 stays stopped."""
+    stopped = False
+
+    def change(core: ControllerCore, cmd: Commands) -> Commands:
+        nonlocal stopped
+        stopped = stopped or cmd.safe_state
+        return replace(cmd, c2_speed_m_s=0.0) if stopped else cmd
+
+    _patch_step(change)
+
+
 def late_trigger() -> None:
     """Every trigger is sent 20 ms after the instant the controller planned for it."""
     fire = ControllerRuntime._fire
@@ -178,6 +190,7 @@ MUTANTS: dict[str, Callable[[], None]] = {
         lamp_only,
         stops_c1_only,
         never_restarts,
+        restarts_c1_only,
         late_trigger,
         double_trigger,
         constant_c1,

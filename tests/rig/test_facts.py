@@ -157,9 +157,9 @@ def safe_then(p: RunPlan, *after: OutputChange | list[CanRecord]) -> RunData:
     return handmade.run(p, faults=fault_on_2_off_4(), outputs=outputs, can=frames)
 
 
-def test_recovery_is_the_lamp_falling_and_a_conveyor_restarting_whichever_is_later() -> None:
+def test_recovery_is_the_lamp_falling_and_the_line_restarting_whichever_is_later() -> None:
     p = handmade.plan()
-    restart_last = fault_reaction(safe_then(p, lamp(p, 4.5, False), conveyors(p, 4.75, 300, None)))
+    restart_last = fault_reaction(safe_then(p, lamp(p, 4.5, False), conveyors(p, 4.75, 300, 460)))
     assert restart_last.safe_state_at_s == 2.125
     assert restart_last.recovered_at_s == 4.75
     assert restart_last.recovery_s == 0.75
@@ -186,6 +186,21 @@ def test_recovery_without_a_conveyor_restart_is_no_recovery() -> None:
     assert f.recovered_at_s is None, "the conveyors never restarted, yet the line 'recovered'"
 
 
+def test_one_conveyor_started_alone_is_no_recovery() -> None:
+    """Once a hole (tests/rig/mutant_controller.py restarts_c1_only): a restart of
+    either conveyor was the line restarting, so a controller that brought C1 back and
+    left C2 standing recovered in every fault scenario."""
+    p = handmade.plan()
+    c1_only = fault_reaction(safe_then(p, lamp(p, 4.5, False), conveyors(p, 4.5, 300, None)))
+    assert c1_only.recovered_at_s is None
+    both = fault_reaction(
+        safe_then(
+            p, lamp(p, 4.5, False), conveyors(p, 4.5, 300, None), conveyors(p, 4.625, None, 460)
+        )
+    )
+    assert both.recovered_at_s == 4.625
+
+
 def test_recovery_with_the_safe_state_lamp_still_on_is_no_recovery() -> None:
     """Once a bug (rig/evaluate/facts.py fault_reaction, _latest): a conveyor restarting after
     the fault's end is a recovery even when the safe-state lamp stays on."""
@@ -197,7 +212,11 @@ def test_recovery_with_the_safe_state_lamp_still_on_is_no_recovery() -> None:
 def test_a_fault_without_an_end_recovers_after_the_safe_state() -> None:
     p = handmade.plan()
     outputs = [lamp(p, 2.125, True), lamp(p, 3.0, False)]
-    frames = [*conveyors(p, 0.5, 300, 460), *conveyors(p, 2.25, 0, 0), *conveyors(p, 3.25, 300, 0)]
+    frames = [
+        *conveyors(p, 0.5, 300, 460),
+        *conveyors(p, 2.25, 0, 0),
+        *conveyors(p, 3.25, 300, 460),
+    ]
     f = fault_reaction(
         handmade.run(p, faults=[handmade.fault(2.0, "on")], outputs=outputs, can=frames)
     )

@@ -4,12 +4,14 @@ a real closed-loop run of a shipped scenario in virtual time, judged as CI judge
 The production controller passes the same scenarios (`pytest scenarios`), so each
 failure here is the mutant's fault, not the scenario's.
 
-Three of these were holes before December 2026: a controller that lit the safe-state
-lamp and left the line running (or stopped C1 only), and one that released its safe
-state after 0.3 s while the fault still acted, passed `drive_trip.yaml` and
+Four of these passed before December 2026. A controller that lit the safe-state lamp
+and left the line running (or stopped C1 only), and one that released its safe state
+after 0.3 s while the fault still acted, passed `drive_trip.yaml` and
 `heartbeat_loss.yaml`, whose only expectation is the safe state, and `drift`, `offset`
-and `stuck_signal`; the safe state is now the line held stopped on the bus while the
-lamp shows it and until its cause is gone (rig.evaluate.facts.standing_owed)."""
+and `stuck_signal`: the safe state is now the line held stopped on the bus while the
+lamp shows it and until its cause is gone. One that recovered with C1 only, C2 left
+standing, passed every recovery: the line's restart is now both conveyors moving
+(rig.evaluate.facts.standing_owed, conveyor_stop_instants)."""
 
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ CASES = [
     ("lamp_only", "faults/drive_trip.yaml", "safe_state"),
     ("stops_c1_only", "faults/heartbeat_loss.yaml", "safe_state"),
     ("never_restarts", "faults/wire_break_lah1.yaml", "recovery"),
+    ("restarts_c1_only", "faults/wire_break_lah1.yaml", "recovery"),
     ("late_trigger", "paper/example3_singulation.yaml", "trigger_error"),
     ("double_trigger", "paper/example3_singulation.yaml", "trigger_error"),
     ("constant_c1", "paper/example3_singulation.yaml", "cycle_time"),
