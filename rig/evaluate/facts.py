@@ -62,6 +62,11 @@ class FaultReaction:
     # state, and before the safe state's cause was gone (see :func:`standing_owed`)
     moving_in_safe_state_at_s: tuple[float, ...] = ()
     released_before_cause_ended_at_s: tuple[float, ...] = ()
+    # the lamp's and the sensor-fault output's rises before the first fault: a reaction
+    # shown with nothing to react to (one that blinks its outputs would otherwise meet
+    # any latency)
+    safe_state_before_fault_at_s: tuple[float, ...] = ()
+    sensor_fault_before_fault_at_s: tuple[float, ...] = ()
 
     def since_first_fault(self, at_s: float | None) -> float | None:
         if at_s is None or self.first_fault_s is None:
@@ -172,6 +177,8 @@ class RunFacts:
             "recovered_at_s": f.recovered_at_s,
             "moving_in_safe_state_at_s": list(f.moving_in_safe_state_at_s),
             "released_before_cause_ended_at_s": list(f.released_before_cause_ended_at_s),
+            "safe_state_before_fault_at_s": list(f.safe_state_before_fault_at_s),
+            "sensor_fault_before_fault_at_s": list(f.sensor_fault_before_fault_at_s),
             "poll_period_s": m.stats(self.timing.poll_periods_s),
             "gateway_response_s": m.stats(self.timing.gateway_response_s),
             "plant_lag_p99_s": self.timing.plant_lag_p99_s,
@@ -433,6 +440,8 @@ def fault_reaction(data: RunData) -> FaultReaction:
         recovered_at_s=recovered,
         moving_in_safe_state_at_s=moving,
         released_before_cause_ended_at_s=released,
+        safe_state_before_fault_at_s=tuple(t for t in m.rising_edges(safe) if t < first),
+        sensor_fault_before_fault_at_s=tuple(t for t in m.rising_edges(sensor) if t < first),
     )
 
 

@@ -199,17 +199,21 @@ def safe_state(e: SafeState, facts: RunFacts) -> Judgement:
     latency = f.since_first_fault(f.safe_state_at_s)
     moving = f.moving_in_safe_state_at_s
     released = f.released_before_cause_ended_at_s
+    early = f.safe_state_before_fault_at_s
     note = _fault_note(facts, latency, "no safe state after the first fault")
     if moving and not note:
         note = f"a conveyor moving while the lamp showed the safe state ({moving[0]:.3f} s)"
     elif released and not note:
         note = f"the line moving again before the fault was gone ({released[0]:.3f} s)"
+    elif early and not note:
+        note = f"the safe state shown before the first fault ({early[0]:.3f} s)"
     return Judgement(
         kind=e.kind,
         measurements=(
             _seconds("latency", latency, high=e.within_s),
             _instants("conveyor_moving_while_lamp_on", moving),
             _instants("released_before_cause_ended", released),
+            _instants("shown_before_the_fault", early),
         ),
         why=e.why,
         note=note,
@@ -222,10 +226,23 @@ def _instants(name: str, at_s: tuple[float, ...]) -> Measurement:
 
 
 def sensor_fault(e: SensorFault, facts: RunFacts) -> Judgement:
+    """The sensor-fault output rises within ``within_s`` of the first fault, and not
+    before it (an output that rises with nothing to react to meets any latency)."""
     f = facts.faults
     latency = f.since_first_fault(f.sensor_fault_at_s)
-    missing = "no sensor fault raised after the first fault"
-    return _reaction(e, facts, name="latency", value_s=latency, missing=missing)
+    early = f.sensor_fault_before_fault_at_s
+    note = _fault_note(facts, latency, "no sensor fault raised after the first fault")
+    if early and not note:
+        note = f"the sensor fault was raised before the first fault ({early[0]:.3f} s)"
+    return Judgement(
+        kind=e.kind,
+        measurements=(
+            _seconds("latency", latency, high=e.within_s),
+            _instants("raised_before_the_fault", early),
+        ),
+        why=e.why,
+        note=note,
+    )
 
 
 def recovery(e: Recovery, facts: RunFacts) -> Judgement:

@@ -155,6 +155,20 @@ def slow_slip_alarm() -> None:
     ControllerCore.step = mutated  # type: ignore[method-assign]
 
 
+def blinking_sensor_fault() -> None:
+    """Lights the sensor-fault output every other half second whatever it reads,
+    besides when the core raises it."""
+    step = ControllerCore.step
+
+    def mutated(self: ControllerCore, inputs: PollInputs) -> Commands:
+        cmd = step(self, inputs)
+        if int(inputs.now_s / 0.5) % 2 == 0:
+            return cmd
+        return replace(cmd, output_word=cmd.output_word | 1 << self.config.station.sensor_fault_bit)
+
+    ControllerCore.step = mutated  # type: ignore[method-assign]
+
+
 def early_release() -> None:
     """Holds its safe state for 0.3 s, then clears the lamp and runs the line again
     while the cause is still there (for as long as the core would have held it)."""
@@ -197,6 +211,7 @@ MUTANTS: dict[str, Callable[[], None]] = {
         constant_c2,
         slow_slip_alarm,
         early_release,
+        blinking_sensor_fault,
     )
 }
 

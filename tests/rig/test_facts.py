@@ -83,6 +83,18 @@ def test_a_lamp_on_before_the_fault_that_never_rose_after_it_is_no_reaction() ->
     f = fault_reaction(handmade.run(p, faults=fault_on_2_off_4(), outputs=[lamp(p, 1.0, True)]))
     assert f.first_fault_s == 2.0
     assert f.safe_state_at_s is None
+    assert f.safe_state_before_fault_at_s == (1.0,)
+
+
+def test_a_reaction_shown_before_the_fault_is_kept_apart() -> None:
+    """An output that blinks meets any latency: its rises before the first fault are
+    what tells it from a reaction."""
+    p = handmade.plan()
+    bit = p.controller.station.sensor_fault_bit
+    blinks = [handmade.output(t / 2, bit, k % 2 == 0) for k, t in enumerate(range(1, 12))]
+    f = fault_reaction(handmade.run(p, faults=fault_on_2_off_4(), outputs=blinks))
+    assert f.sensor_fault_at_s == 2.5
+    assert f.sensor_fault_before_fault_at_s == (0.5, 1.5)
 
 
 def test_other_channels_are_not_the_safe_state_lamp() -> None:

@@ -404,6 +404,25 @@ def test_a_safe_state_released_while_the_fault_acts_fails() -> None:
     assert "2.500 s" in released.note
 
 
+@pytest.mark.parametrize(
+    ("model", "field", "measurement"),
+    [
+        (SafeState, "safe_state_before_fault_at_s", "shown_before_the_fault"),
+        (SensorFault, "sensor_fault_before_fault_at_s", "raised_before_the_fault"),
+    ],
+)
+def test_a_reaction_shown_before_the_fault_fails(
+    model: type[SafeState | SensorFault], field: str, measurement: str
+) -> None:
+    e = model.model_validate({"kind": _literal(model), "within_s": 0.25})
+    shown: dict[str, Any] = {"safe_state_at_s": 2.125, "sensor_fault_at_s": 2.125}
+    assert judge(e, facts(faults=faults(**shown))).passed
+    j = judge(e, facts(faults=faults(**shown, **{field: (1.5,)})))
+    assert not j.passed
+    assert measured(j, measurement).value == 1
+    assert "1.500 s" in j.note
+
+
 def _literal(model: type[BaseModel]) -> str:
     (value,) = typing.get_args(model.model_fields["kind"].annotation)
     return str(value)
