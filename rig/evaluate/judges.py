@@ -51,7 +51,8 @@ def _seconds(name: str, value: float | None, *, high: float) -> Measurement:
 
 
 def slip_detected(e: SlipDetected, facts: RunFacts) -> Judgement:
-    """Every true slip (of the named objects) alarmed within ``within_s`` of its onset;
+    """Every true slip (of the named objects) alarmed within ``within_s`` of its onset,
+    and no alarm that no slip explains (an alarm that blinks meets every slip at once);
     a run in which no slip happened in truth fails (nothing was shown)."""
     events = [ev for ev in facts.slip_events if e.objects is None or ev.object in e.objects]
     latencies = tuple(ev.latency_s for ev in events)
@@ -68,6 +69,7 @@ def slip_detected(e: SlipDetected, facts: RunFacts) -> Judgement:
                 high=e.within_s,
                 values=latencies,
             ),
+            _instants("false_alarms", facts.false_alarms_at_s),
         ),
         why=e.why,
         note="" if events else "no slip happened in truth",

@@ -155,6 +155,20 @@ def slow_slip_alarm() -> None:
     ControllerCore.step = mutated  # type: ignore[method-assign]
 
 
+def blinking_slip_alarm() -> None:
+    """Lights the slip alarm every other 0.1 s whatever it reads, besides when the core
+    sets it: it meets every slip within 0.1 s without detecting any."""
+    step = ControllerCore.step
+
+    def mutated(self: ControllerCore, inputs: PollInputs) -> Commands:
+        cmd = step(self, inputs)
+        if int(inputs.now_s / 0.1) % 2 == 0:
+            return cmd
+        return replace(cmd, output_word=cmd.output_word | 1 << self.config.station.slip_alarm_bit)
+
+    ControllerCore.step = mutated  # type: ignore[method-assign]
+
+
 def blinking_sensor_fault() -> None:
     """Lights the sensor-fault output every other half second whatever it reads,
     besides when the core raises it."""
@@ -212,6 +226,7 @@ MUTANTS: dict[str, Callable[[], None]] = {
         slow_slip_alarm,
         early_release,
         blinking_sensor_fault,
+        blinking_slip_alarm,
     )
 }
 

@@ -163,6 +163,19 @@ def test_slip_detected_fails_an_alarm_a_hair_late() -> None:
     assert failing(j) == {"worst_latency"}
 
 
+def test_slip_detected_fails_alarms_no_slip_explains() -> None:
+    """An alarm that blinks meets every slip at once (tests/rig/mutant_controller.py
+    blinking_slip_alarm passed Example 1, which asked for slip_detected alone): the
+    alarms no slip explains fail it too."""
+    e = SlipDetected(kind="slip_detected", within_s=0.25)
+    on_time = facts(slip_events=(slip(1, 2.0, 2.05),))
+    assert judge(e, on_time).passed
+    blinking = facts(slip_events=(slip(1, 2.0, 2.05),), false_alarms_at_s=(0.1, 0.3, 0.5))
+    j = judge(e, blinking)
+    assert not j.passed
+    assert measured(j, "false_alarms").value == 3
+
+
 def test_slip_detected_fails_a_slip_never_alarmed() -> None:
     e = SlipDetected(kind="slip_detected", within_s=0.25)
     only_missed = judge(e, facts(slip_events=(slip(1, 2.0, None),)))
