@@ -41,7 +41,7 @@ CASES = [
     ("slow_slip_alarm", "paper/example1_slip_profile.yaml", "slip_detected"),
     ("early_release", "faults/heartbeat_loss.yaml", "safe_state"),
     ("early_release", "faults/drive_trip.yaml", "safe_state"),
-    ("blinking_sensor_fault", "faults/wire_break_lah1.yaml", "sensor_fault"),
+    ("blinking_sensor_fault", "faults/offset.yaml", "sensor_fault"),
     ("blinking_slip_alarm", "paper/example1_slip_profile.yaml", "slip_detected"),
 ]
 
