@@ -440,9 +440,15 @@ def fault_reaction(data: RunData) -> FaultReaction:
         recovered_at_s=recovered,
         moving_in_safe_state_at_s=moving,
         released_before_cause_ended_at_s=released,
-        safe_state_before_fault_at_s=tuple(t for t in m.rising_edges(safe) if t < first),
-        sensor_fault_before_fault_at_s=tuple(t for t in m.rising_edges(sensor) if t < first),
+        safe_state_before_fault_at_s=_rises_before(safe, first),
+        sensor_fault_before_fault_at_s=_rises_before(sensor, first),
     )
+
+
+def _rises_before(output: list[tuple[float, bool]], first_s: float) -> tuple[float, ...]:
+    """An output's rises in the run proper (plant time 0 on: a controller may start up
+    in its safe state) before the first fault."""
+    return tuple(t for t in m.rising_edges(output) if 0.0 <= t < first_s)
 
 
 # CiA 402 controlword: the drive runs its profile only in OPERATION ENABLED (switch on,
@@ -461,9 +467,9 @@ def standing_owed(
     last_off_s: float | None,
 ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Instants a conveyor was left moving, or commanded to move, on the bus when the
-    safe state owed the line standing: (while the lamp showed it, before its cause was
-    gone). The safe state a controller owes is the line stopped, not a lamp, and held
-    for as long as its cause lasts.
+    safe state owed the line standing, as two tuples: while the lamp showed it, and
+    before its cause was gone. The safe state a controller owes is the line stopped, not
+    a lamp, and held for as long as its cause lasts.
 
     A conveyor stands when it is commanded to (target velocity 0, or a controlword that
     takes it out of OPERATION ENABLED or halts it). It is owed standing:
@@ -499,9 +505,10 @@ def standing_owed(
         cause_spans.append((safe_at_s + grace_s, until_s))
         for node in check.nodes:
             words = [(data.t(t), bool(w & SW_FAULT)) for t, w in data.decoder.statuswords(node)]
+            cleared = m.falling_edges(words)
             for on in m.rising_edges(words):
                 if on >= first_s:
-                    off = m.first_at_or_after(m.falling_edges(words), on)
+                    off = m.first_at_or_after(cleared, on)
                     cause_spans.append((on + grace_s, end_s if off is None else off))
     return check.moving(lamp_spans), check.moving(cause_spans)
 

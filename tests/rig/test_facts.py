@@ -95,6 +95,10 @@ def test_a_reaction_shown_before_the_fault_is_kept_apart() -> None:
     f = fault_reaction(handmade.run(p, faults=fault_on_2_off_4(), outputs=blinks))
     assert f.sensor_fault_at_s == 2.5
     assert f.sensor_fault_before_fault_at_s == (0.5, 1.5)
+    # before plant time 0 the controller may be starting up in its safe state
+    start_up = [lamp(p, -0.5, True), lamp(p, -0.25, False)]
+    f = fault_reaction(handmade.run(p, faults=fault_on_2_off_4(), outputs=start_up))
+    assert f.safe_state_before_fault_at_s == ()
 
 
 def test_other_channels_are_not_the_safe_state_lamp() -> None:
