@@ -22,20 +22,33 @@ from controller.core import Commands, ControllerCore, PollInputs
 from controller.runtime import ControllerRuntime
 
 
-def _patch_step(change: Callable[[ControllerCore, Commands], Commands]) -> None:
+def _patch_step(change: Callable[[ControllerCore, PollInputs, Commands], Commands]) -> None:
+    """Every poll's commands go through ``change`` (the core, the poll, its commands)."""
     step = ControllerCore.step
 
     def mutated(self: ControllerCore, inputs: PollInputs) -> Commands:
-        return change(self, step(self, inputs))
+        return change(self, inputs, step(self, inputs))
 
     ControllerCore.step = mutated  # type: ignore[method-assign]
+
+
+def _blink(*, bit: Callable[[ControllerCore], int], period_s: float) -> None:
+    """An output bit lit every other ``period_s`` whatever the controller reads, besides
+    when the core sets it."""
+
+    def change(core: ControllerCore, inputs: PollInputs, cmd: Commands) -> Commands:
+        if int(inputs.now_s / period_s) % 2 == 0:
+            return cmd
+        return replace(cmd, output_word=cmd.output_word | 1 << bit(core))
+
+    _patch_step(change)
 
 
 def lamp_only() -> None:
     """The safe state shows only as the lamp: the conveyors keep their line speeds
     and stay enabled."""
 
-    def change(core: ControllerCore, cmd: Commands) -> Commands:
+    def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
         if not cmd.safe_state:
             return cmd
         sing = core.config.singulation
@@ -52,7 +65,7 @@ def lamp_only() -> None:
 def stops_c1_only() -> None:
     """The safe state stops C1 and lights the lamp; C2 runs on at its line speed."""
 
-    def change(core: ControllerCore, cmd: Commands) -> Commands:
+    def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
         if not cmd.safe_state:
             return cmd
         return replace(
@@ -69,7 +82,7 @@ def never_restarts() -> None:
     conveyors stay stopped for the rest of the run."""
     stopped = False
 
-    def change(core: ControllerCore, cmd: Commands) -> Commands:
+    def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
         nonlocal stopped
         stopped = stopped or cmd.safe_state
         return replace(cmd, c1_speed_m_s=0.0, c2_speed_m_s=0.0) if stopped else cmd
@@ -81,7 +94,7 @@ def restarts_c1_only() -> None:
     """Recovers from its first safe state with C1 only: C2 stays stopped."""
     stopped = False
 
-    def change(core: ControllerCore, cmd: Commands) -> Commands:
+    def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
         nonlocal stopped
         stopped = stopped or cmd.safe_state
         return replace(cmd, c2_speed_m_s=0.0) if stopped else cmd
@@ -115,7 +128,7 @@ def double_trigger() -> None:
 def constant_c1() -> None:
     """C1 runs at its line speed whatever the spacing: no cycle control (law 14 off)."""
 
-    def change(core: ControllerCore, cmd: Commands) -> Commands:
+    def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
         if cmd.safe_state or cmd.c1_speed_m_s == 0.0:
             return cmd
         return replace(cmd, c1_speed_m_s=core.config.singulation.c1_speed_m_s)
@@ -126,7 +139,7 @@ def constant_c1() -> None:
 def constant_c2() -> None:
     """C2 runs at its line speed whatever the pitch: no pitch control on C2."""
 
-    def change(core: ControllerCore, cmd: Commands) -> Commands:
+    def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
         if cmd.safe_state or cmd.c2_speed_m_s == 0.0:
             return cmd
         return replace(cmd, c2_speed_m_s=core.config.singulation.c2_speed_m_s)
@@ -138,12 +151,10 @@ def slow_slip_alarm() -> None:
     """do0 follows the slip alarm 0.3 s late: it is lit from 0.3 s after the core
     first set it, for as long as the core holds it then."""
     since_s: float | None = None
-    step = ControllerCore.step
 
-    def mutated(self: ControllerCore, inputs: PollInputs) -> Commands:
+    def change(core: ControllerCore, inputs: PollInputs, cmd: Commands) -> Commands:
         nonlocal since_s
-        cmd = step(self, inputs)
-        bit = 1 << self.config.station.slip_alarm_bit
+        bit = 1 << core.config.station.slip_alarm_bit
         if not cmd.output_word & bit:
             since_s = None
             return cmd
@@ -152,53 +163,35 @@ def slow_slip_alarm() -> None:
             return replace(cmd, output_word=cmd.output_word & ~bit)
         return cmd
 
-    ControllerCore.step = mutated  # type: ignore[method-assign]
+    _patch_step(change)
 
 
 def blinking_slip_alarm() -> None:
     """Lights the slip alarm every other 0.1 s whatever it reads, besides when the core
     sets it: it meets every slip within 0.1 s without detecting any."""
-    step = ControllerCore.step
-
-    def mutated(self: ControllerCore, inputs: PollInputs) -> Commands:
-        cmd = step(self, inputs)
-        if int(inputs.now_s / 0.1) % 2 == 0:
-            return cmd
-        return replace(cmd, output_word=cmd.output_word | 1 << self.config.station.slip_alarm_bit)
-
-    ControllerCore.step = mutated  # type: ignore[method-assign]
+    _blink(bit=lambda core: core.config.station.slip_alarm_bit, period_s=0.1)
 
 
 def blinking_sensor_fault() -> None:
     """Lights the sensor-fault output every other half second whatever it reads,
     besides when the core raises it."""
-    step = ControllerCore.step
-
-    def mutated(self: ControllerCore, inputs: PollInputs) -> Commands:
-        cmd = step(self, inputs)
-        if int(inputs.now_s / 0.5) % 2 == 0:
-            return cmd
-        return replace(cmd, output_word=cmd.output_word | 1 << self.config.station.sensor_fault_bit)
-
-    ControllerCore.step = mutated  # type: ignore[method-assign]
+    _blink(bit=lambda core: core.config.station.sensor_fault_bit, period_s=0.5)
 
 
 def early_release() -> None:
     """Holds its safe state for 0.3 s, then clears the lamp and runs the line again
     while the cause is still there (for as long as the core would have held it)."""
     since_s: float | None = None
-    step = ControllerCore.step
 
-    def mutated(self: ControllerCore, inputs: PollInputs) -> Commands:
+    def change(core: ControllerCore, inputs: PollInputs, cmd: Commands) -> Commands:
         nonlocal since_s
-        cmd = step(self, inputs)
         if not cmd.safe_state:
             since_s = None
             return cmd
         since_s = inputs.now_s if since_s is None else since_s
         if inputs.now_s - since_s < 0.3:
             return cmd
-        sing, station = self.config.singulation, self.config.station
+        sing, station = core.config.singulation, core.config.station
         lamp = 0 if station.safe_state_bit is None else 1 << station.safe_state_bit
         return replace(
             cmd,
@@ -209,7 +202,7 @@ def early_release() -> None:
             echo_drives=frozenset(),
         )
 
-    ControllerCore.step = mutated  # type: ignore[method-assign]
+    _patch_step(change)
 
 
 MUTANTS: dict[str, Callable[[], None]] = {
