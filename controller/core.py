@@ -935,13 +935,13 @@ class ControllerCore:
             ("lah1", reading.lah1, inputs.c1, sensors.lah1.latency_s),
             ("lah2", reading.lah2, inputs.c2, sensors.lah2.latency_s),
         )
-        if self.config.slip.surface_reference is SurfaceReference.LAH2:
+        # the belt reference read from the same image as the edges (see below)
+        same_image = self.config.slip.surface_reference is SurfaceReference.LAH2
+        if same_image:
             # LAH2 measures the surface itself; both arrays are read in the same poll,
             # so there is no latency between them.
             surface = self._surface_step(now=now, reading=reading)
             channels = (("lah1", reading.lah1, surface, 0.0),)
-        # the belt reference read from the same image as the edges (see below)
-        same_image = self.config.slip.surface_reference is SurfaceReference.LAH2
         for name, pair, drive, latency_s in channels:
             channel = self._slip[name]
             if drive is None or pair is None:

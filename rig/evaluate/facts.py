@@ -16,19 +16,22 @@ Where each fact comes from:
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from controller.drives import CW_NEW_SET_POINT
+from controller.drives import CW_ENABLE_OPERATION, CW_NEW_SET_POINT, SW_FAULT
 from controller.errors import ControllerError
 from controller.sysid import PlatformIdentification
 from emulators.bl20.station import DoSlotSpec
+from emulators.canbus.cia402_state_machine import CW_HALT
 from rig.evaluate import analysis
 from rig.evaluate import metrics as m
 from rig.evaluate.loaded import RunData
 from rig.plan.scenario import C2Pitch, PlatformIdentified, ProfileError, SensorAccuracy
+from rig.records.canopen import RPDO1, RPDO2, SDO_RX
 
 # True slips shorter than this cannot show in 40 ms polls and are not counted as events.
 MIN_SLIP_EVENT_S = 0.04
@@ -261,27 +264,26 @@ def trigger_instants(data: RunData) -> list[float]:
     return out
 
 
-def conveyor_stop_instants(data: RunData) -> tuple[list[float], list[float]]:
-    """Instants both conveyors became commanded to 0, and instants the line was running
-    again after such a stop: both conveyors commanded to move (the later of the two
-    commands). One conveyor started alone is no restart of the line (until December 2026
-    it was, and a controller that recovered with C1 only, C2 left standing, passed
-    every fault scenario's recovery)."""
-    cfg = data.config.can
-    events = sorted(
-        [(data.t(t), 1, v) for t, v in data.decoder.target_velocities(cfg.c1_node_id)]
-        + [(data.t(t), 2, v) for t, v in data.decoder.target_velocities(cfg.c2_node_id)]
-    )
-    current: dict[int, int | None] = {1: None, 2: None}
+def conveyor_stop_instants(
+    timelines: Sequence[list[tuple[float, bool]]],
+) -> tuple[list[float], list[float]]:
+    """Instants both conveyors became commanded to stand (:func:`_standing_timeline`,
+    one per conveyor), and instants the line was running again after such a stop: both
+    commanded to move (the later of the two commands). One conveyor started alone is no
+    restart of the line (until December 2026 it was, and a controller that recovered
+    with C1 only, C2 left standing, passed every fault scenario's recovery)."""
+    events = sorted((t, k, standing) for k, tl in enumerate(timelines) for t, standing in tl)
+    standing_now: dict[int, bool] = {}
     stopped = False
     stops: list[float] = []
     restarts: list[float] = []
-    for t, node, v in events:
-        current[node] = v
-        if current[1] == 0 and current[2] == 0 and not stopped:
+    for t, k, standing in events:
+        standing_now[k] = standing
+        known = len(standing_now) == len(timelines)
+        if known and all(standing_now.values()) and not stopped:
             stops.append(t)
             stopped = True
-        elif stopped and current[1] not in (0, None) and current[2] not in (0, None):
+        elif stopped and known and not any(standing_now.values()):
             restarts.append(t)
             stopped = False
     return stops, restarts
@@ -413,7 +415,8 @@ def fault_reaction(data: RunData) -> FaultReaction:
             recovered_at_s=None,
         )
     safe = output_bit(data, cfg.safe_state_bit)
-    stops, restarts = conveyor_stop_instants(data)
+    check = _StandingCheck(data)
+    stops, restarts = conveyor_stop_instants(check.timelines)
     # the safe state shows at the interfaces as the lamp, or, while the gateway cannot be
     # written (a reboot), as both conveyors commanded to 0 on the bus
     safe_at = _earliest(
@@ -429,9 +432,7 @@ def fault_reaction(data: RunData) -> FaultReaction:
         if last_off is not None
         else None
     )
-    moving, released = standing_owed(
-        data, safe, first_s=first, safe_at_s=safe_at, last_off_s=max(off) if off else None
-    )
+    moving, released = standing_owed(data, check, safe, first_s=first, safe_at_s=safe_at)
     return FaultReaction(
         first_fault_s=first,
         last_fault_off_s=last_off,
@@ -451,20 +452,13 @@ def _rises_before(output: list[tuple[float, bool]], first_s: float) -> tuple[flo
     return tuple(t for t in m.rising_edges(output) if 0.0 <= t < first_s)
 
 
-# CiA 402 controlword: the drive runs its profile only in OPERATION ENABLED (switch on,
-# enable voltage, quick stop not asked, enable operation: bits 0-3 all set) without halt
-CW_ENABLE_OPERATION_BITS = 0x000F
-CW_HALT = 0x0100
-SW_FAULT = 0x0008  # CiA 402 statusword bit 3: the drive is in FAULT
-
-
 def standing_owed(
     data: RunData,
+    check: _StandingCheck,
     safe: list[tuple[float, bool]],
     *,
     first_s: float,
     safe_at_s: float | None,
-    last_off_s: float | None,
 ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Instants a conveyor was left moving, or commanded to move, on the bus when the
     safe state owed the line standing, as two tuples: while the lamp showed it, and
@@ -488,7 +482,6 @@ def standing_owed(
     span began (a bus-off, frames to them dropped or delayed), it starts that long after
     the fault's end instead; a span too short is not judged. The command in force at the
     span's start counts, and every change during it."""
-    check = _StandingCheck(data)
     grace_s = check.grace_s
     end_s = data.plan.scenario.duration_s
     falls = m.falling_edges(safe)
@@ -500,9 +493,8 @@ def standing_owed(
     cause_spans = []
     if safe_at_s is not None:
         owed = [f.safe_owed_until_s(end_s) for f in data.plan.scenario.faults]
-        # (records without a plan's schedule, as tests make them: their last fault's end)
-        until_s = max(owed) if owed else (safe_at_s if last_off_s is None else last_off_s)
-        cause_spans.append((safe_at_s + grace_s, until_s))
+        if owed:
+            cause_spans.append((safe_at_s + grace_s, max(owed)))
         for node in check.nodes:
             words = [(data.t(t), bool(w & SW_FAULT)) for t, w in data.decoder.statuswords(node)]
             cleared = m.falling_edges(words)
@@ -522,7 +514,7 @@ class _StandingCheck:
         self.grace_s = 2.0 * data.config.gateway.poll_period_s
         self.nodes = (cfg.c1_node_id, cfg.c2_node_id)
         # the frames that carry a conveyor's controlword and target (both PDO layouts)
-        cob_ids = frozenset(base + node for node in self.nodes for base in (0x200, 0x300, 0x600))
+        cob_ids = frozenset(base + node for node in self.nodes for base in (RPDO1, RPDO2, SDO_RX))
         end_s = data.plan.scenario.duration_s
         self.held: list[tuple[float, float]] = []
         for fault in data.plan.scenario.faults:
@@ -558,14 +550,16 @@ def _standing_timeline(data: RunData, node_id: int) -> list[tuple[float, bool]]:
     words = [(data.t(c.clock_s), 1, c.word) for c in data.decoder.controlwords(node_id, drum=False)]
     events = sorted(targets + words)
     target: int | None = None
-    word = CW_ENABLE_OPERATION_BITS
+    word = CW_ENABLE_OPERATION
     out: list[tuple[float, bool]] = []
     for t, kind, value in events:
         if kind == 0:
             target = value
         else:
             word = value
-        enabled = word & CW_ENABLE_OPERATION_BITS == CW_ENABLE_OPERATION_BITS
+        # the drive runs its profile only in OPERATION ENABLED (the command bits 0-3
+        # all set: switch on, enable voltage, no quick stop, enable operation), unhalted
+        enabled = word & CW_ENABLE_OPERATION == CW_ENABLE_OPERATION
         standing = target == 0 or not enabled or bool(word & CW_HALT)
         if out and out[-1][0] == t:
             out[-1] = (t, standing)  # one frame carries both (RPDO1): its state after both

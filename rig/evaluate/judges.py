@@ -8,7 +8,7 @@ rig's own requirements that every run must meet before any of its figures count.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -175,6 +175,11 @@ def all_presented(e: AllPresented, facts: RunFacts) -> Judgement:
     )
 
 
+def _instants(name: str, at_s: tuple[float, ...]) -> Measurement:
+    """How many instants something owed not to happen did (none allowed)."""
+    return Measurement(name=name, unit="1", value=float(len(at_s)), high=0, values=at_s)
+
+
 def _reaction(
     e: SafeState | SensorFault | Recovery,
     facts: RunFacts,
@@ -182,13 +187,23 @@ def _reaction(
     name: str,
     value_s: float | None,
     missing: str,
+    owed_not: Sequence[tuple[str, tuple[float, ...], str]] = (),
 ) -> Judgement:
-    """A reaction to the faults, timed (s) and held against ``within_s``."""
+    """A reaction to the faults, timed (s) and held against ``within_s``; and, for
+    each of ``owed_not`` (measurement name, the instants it happened, what it was), a
+    count of what it owed not to do, none allowed (the note names the first found)."""
+    note = _fault_note(facts, value_s, missing)
+    for _, at_s, what in owed_not:
+        if at_s and not note:
+            note = f"{what} ({at_s[0]:.3f} s)"
     return Judgement(
         kind=e.kind,
-        measurements=(_seconds(name, value_s, high=e.within_s),),
+        measurements=(
+            _seconds(name, value_s, high=e.within_s),
+            *(_instants(n, at_s) for n, at_s, _ in owed_not),
+        ),
         why=e.why,
-        note=_fault_note(facts, value_s, missing),
+        note=note,
     )
 
 
@@ -196,54 +211,52 @@ def safe_state(e: SafeState, facts: RunFacts) -> Judgement:
     """Its first sign (the lamp, or both conveyors commanded to 0) within ``within_s``
     of the first fault, and the line held stopped on the bus while the lamp shows it and
     until the cause is gone (a lamp over a running line, or a line restarted while the
-    fault still acts, is no safe state: rig.evaluate.facts.standing_owed)."""
+    fault still acts, is no safe state: rig.evaluate.facts.standing_owed); not shown
+    before the first fault."""
     f = facts.faults
-    latency = f.since_first_fault(f.safe_state_at_s)
-    moving = f.moving_in_safe_state_at_s
-    released = f.released_before_cause_ended_at_s
-    early = f.safe_state_before_fault_at_s
-    note = _fault_note(facts, latency, "no safe state after the first fault")
-    if moving and not note:
-        note = f"a conveyor moving while the lamp showed the safe state ({moving[0]:.3f} s)"
-    elif released and not note:
-        note = f"the line moving again before the fault was gone ({released[0]:.3f} s)"
-    elif early and not note:
-        note = f"the safe state shown before the first fault ({early[0]:.3f} s)"
-    return Judgement(
-        kind=e.kind,
-        measurements=(
-            _seconds("latency", latency, high=e.within_s),
-            _instants("conveyor_moving_while_lamp_on", moving),
-            _instants("released_before_cause_ended", released),
-            _instants("shown_before_the_fault", early),
+    return _reaction(
+        e,
+        facts,
+        name="latency",
+        value_s=f.since_first_fault(f.safe_state_at_s),
+        missing="no safe state after the first fault",
+        owed_not=(
+            (
+                "conveyor_moving_while_lamp_on",
+                f.moving_in_safe_state_at_s,
+                "a conveyor moving while the lamp showed the safe state",
+            ),
+            (
+                "released_before_cause_ended",
+                f.released_before_cause_ended_at_s,
+                "the line moving again before the fault was gone",
+            ),
+            (
+                "shown_before_the_fault",
+                f.safe_state_before_fault_at_s,
+                "the safe state shown before the first fault",
+            ),
         ),
-        why=e.why,
-        note=note,
     )
-
-
-def _instants(name: str, at_s: tuple[float, ...]) -> Measurement:
-    """How many instants something owed not to happen did (none allowed)."""
-    return Measurement(name=name, unit="1", value=float(len(at_s)), high=0, values=at_s)
 
 
 def sensor_fault(e: SensorFault, facts: RunFacts) -> Judgement:
     """The sensor-fault output rises within ``within_s`` of the first fault, and not
     before it (an output that rises with nothing to react to meets any latency)."""
     f = facts.faults
-    latency = f.since_first_fault(f.sensor_fault_at_s)
-    early = f.sensor_fault_before_fault_at_s
-    note = _fault_note(facts, latency, "no sensor fault raised after the first fault")
-    if early and not note:
-        note = f"the sensor fault was raised before the first fault ({early[0]:.3f} s)"
-    return Judgement(
-        kind=e.kind,
-        measurements=(
-            _seconds("latency", latency, high=e.within_s),
-            _instants("raised_before_the_fault", early),
+    return _reaction(
+        e,
+        facts,
+        name="latency",
+        value_s=f.since_first_fault(f.sensor_fault_at_s),
+        missing="no sensor fault raised after the first fault",
+        owed_not=(
+            (
+                "raised_before_the_fault",
+                f.sensor_fault_before_fault_at_s,
+                "the sensor fault was raised before the first fault",
+            ),
         ),
-        why=e.why,
-        note=note,
     )
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 from controller.config import PACKAGED_PLANT_CONFIG, ControllerConfig, load_config
 
@@ -82,3 +83,20 @@ def wait_for(
             return True
         time.sleep(interval_s)
     return predicate()
+
+
+def watch_slipping(detector: Any, over_s: list[float] | None = None) -> list[float]:
+    """The polls (``now_s``) at which ``detector`` says slipping, appended to ``over_s``
+    (a new list if none) as they come: its ``update`` is wrapped in place (a test's look
+    inside the unit under test)."""
+    over_s = [] if over_s is None else over_s
+    update = detector.update
+
+    def watched(**kw: Any) -> Any:
+        estimate = update(**kw)
+        if estimate.slipping:
+            over_s.append(kw["now_s"])
+        return estimate
+
+    detector.update = watched
+    return over_s

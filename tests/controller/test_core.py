@@ -9,7 +9,7 @@ import pytest
 from controller.config import ControllerConfig, SlipEstimator, TriggerMode
 from controller.core import Commands, ControllerCore, DriveActuals, PollInputs
 from controller.velocity import PaperSlipDetector
-from tests.controller.helpers import image, lah_beam_of, plant_config
+from tests.controller.helpers import image, lah_beam_of, plant_config, watch_slipping
 
 T = 0.04
 
@@ -485,17 +485,7 @@ def test_a_slip_alarm_is_confirmed_by_the_next_fresh_poll() -> None:
     """A real slip: the first sample beyond the threshold is held one poll, and the next
     (a fresh image that still shows the slip) raises the alarm."""
     core = ControllerCore(config=config(e_d_m=5.0))
-    detector = core._slip["lah1"].detector
-    over_s: list[float] = []
-    update = detector.update
-
-    def watched(**kw: Any) -> Any:
-        estimate = update(**kw)
-        if estimate.slipping:
-            over_s.append(kw["now_s"])
-        return estimate
-
-    detector.update = watched  # type: ignore[method-assign]
+    over_s = watch_slipping(core._slip["lah1"].detector)
 
     def slip(now: float) -> float:  # the object falls behind at 0.1 m/s from t = 0.4 s
         return 0.0 if now < 0.4 else 0.1 * (now - 0.4)

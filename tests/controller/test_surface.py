@@ -4,7 +4,6 @@ object against it (slip.surface_reference: lah2)."""
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import pytest
 from hypothesis import given
@@ -13,7 +12,7 @@ from hypothesis import strategies as st
 from controller.config import SurfaceReference
 from controller.core import ControllerCore, DriveActuals, PollInputs
 from controller.surface import SurfaceTracker
-from tests.controller.helpers import image, lah_beam_of, plant_config
+from tests.controller.helpers import image, lah_beam_of, plant_config, watch_slipping
 
 T = 0.04
 
@@ -62,16 +61,8 @@ def run_platform(
     )
     core = ControllerCore(config=cfg)
     if over_s is not None:
-        detector = core._slip["lah1"].detector  # (no public accessor: the unit under test)
-        update = detector.update
-
-        def watched(**kw: Any) -> Any:
-            estimate = update(**kw)
-            if estimate.slipping:
-                over_s.append(kw["now_s"])
-            return estimate
-
-        detector.update = watched  # type: ignore[method-assign]
+        # (no public accessor: the unit under test)
+        watch_slipping(core._slip["lah1"].detector, over_s)
     alarms = []
     for k in range(40):
         now = k * T

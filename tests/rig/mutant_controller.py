@@ -125,26 +125,27 @@ def double_trigger() -> None:
     ControllerRuntime._fire = mutated  # type: ignore[method-assign]
 
 
-def constant_c1() -> None:
-    """C1 runs at its line speed whatever the spacing: no cycle control (law 14 off)."""
+def _at_line_speed(speed: str) -> None:
+    """The conveyor whose command is ``speed`` (``c1_speed_m_s`` or ``c2_speed_m_s``,
+    a field of both the commands and the singulation config) runs at its line speed
+    whenever it runs at all."""
 
     def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
-        if cmd.safe_state or cmd.c1_speed_m_s == 0.0:
+        if cmd.safe_state or getattr(cmd, speed) == 0.0:
             return cmd
-        return replace(cmd, c1_speed_m_s=core.config.singulation.c1_speed_m_s)
+        return replace(cmd, **{speed: getattr(core.config.singulation, speed)})
 
     _patch_step(change)
+
+
+def constant_c1() -> None:
+    """C1 runs at its line speed whatever the spacing: no cycle control (law 14 off)."""
+    _at_line_speed("c1_speed_m_s")
 
 
 def constant_c2() -> None:
     """C2 runs at its line speed whatever the pitch: no pitch control on C2."""
-
-    def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
-        if cmd.safe_state or cmd.c2_speed_m_s == 0.0:
-            return cmd
-        return replace(cmd, c2_speed_m_s=core.config.singulation.c2_speed_m_s)
-
-    _patch_step(change)
+    _at_line_speed("c2_speed_m_s")
 
 
 def slow_slip_alarm() -> None:

@@ -328,7 +328,9 @@ def test_a_line_run_again_before_the_fault_ends_is_no_safe_state() -> None:
     """Once a hole (tests/rig/mutant_controller.py early_release): lamp and stop for
     a moment, then the lamp off and the line running again while the fault (2..4 s)
     still acts; the lamp check alone passed it."""
-    p = handmade.plan()
+    p = handmade.plan(
+        faults=[{"kind": "wire_break", "signal": "lah1_leading", "at_s": 2.0, "duration_s": 2.0}]
+    )
     outputs = [lamp(p, 2.125, True), lamp(p, 2.5, False)]
     frames = [*conveyors(p, 0.5, 300, 460), *conveyors(p, 2.125, 0, 0), *conveyors(p, 2.5, 300, 0)]
     f = fault_reaction(handmade.run(p, faults=fault_on_2_off_4(), outputs=outputs, can=frames))
