@@ -5,10 +5,9 @@
 # by 0 to 19 ticks of 2 ms (every phase of a poll period) for the scenarios below; a
 # verdict that holds only at some phases is not one to trust (docs/virtual-time.md,
 # "One phase per run"). `hilrig campaign campaigns/poll_phase.yaml --out out/phase
-# --time virtual`: 160 runs, about 10 minutes on a 2-core machine; ci/check runs it as
+# --time virtual`: 180 runs, about 10 minutes on a 2-core machine; ci/check runs it as
 # its last step. Put any scenario under `scenarios:` to sweep it; docs/virtual-time.md
-# says which shipped scenarios do not yet hold at every phase (Table IV's accuracy) and
-# are therefore not here.
+# gives what the sweep of every shipped scenario found.
 name: poll_phase
 description: Every phase of the 40 ms polls against the plant, for scenarios whose margins are a poll or less
 scenarios:
@@ -18,6 +17,7 @@ scenarios:
   - ../scenarios/singulation/mixed_tc0_8.yaml
   - ../scenarios/paper/example2_platform.yaml
   - ../scenarios/paper/example3_singulation.yaml
+  - ../scenarios/paper/table4_accuracy.yaml
 time: virtual
 sweep:
   - name: phase_ticks

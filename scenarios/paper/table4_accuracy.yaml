@@ -34,21 +34,27 @@ expect:
     readings: 50
     from_s: 0.0
     position_offset_max_m: 0.0125
-    position_mean_max_m: 0.00216
-    position_std_max_m: 0.00137
-    velocity_mean_max_m_s: 0.125
-    acceleration_mean_max_m_s2: 6.25
+    position_mean_max_m: 0.0029
+    position_std_max_m: 0.00205
+    velocity_mean_max_m_s: 0.11
+    acceleration_mean_max_m_s2: 8.85
     why: >-
       The leading edge is the downstream-most blocked beam: the reading lies up to a
       pitch behind the front (2.5 mm on average), and the chain's latency (under 25 ms)
       carries it 0.4 m/s x 25 ms = 10 mm further behind at speed: an offset of at most
-      12.5 mm (seen 6.1 mm). Once it is removed, the position's mean and std must lie
-      within 1.5 x Table IV's (mean 1.44 mm, std 0.91 mm: 2.16 and 1.37 mm; seen 1.47
-      and 1.13 mm): what is left is the quantization and the offset's growth with the
-      speed. (5) on an edge quantized to d_x = 5 mm makes up to
-      2 d_x / T = 0.25 m/s of velocity noise, half of it on average (0.125 m/s; seen
-      0.07 m/s); (5) once more on those velocities up to 2 x 0.25 m/s / T = 12.5 m/s2,
-      half of it on average (seen 5.4 m/s2).
+      12.5 mm. What is left once it is removed is the quantization and the offset's
+      growth with the speed, and no array of 5 mm beams does better than an ideal one:
+      the edge floored to its beam 13 ms late, no noise, no filter. Over 40 poll phases
+      and 10 beam offsets that one's mean, std, velocity and acceleration errors
+      (absolute, 50 polls) reach at most 1.91 mm, 1.37 mm, 0.073 m/s and 5.9 m/s2; each
+      limit is 1.5 x that worst case, room for the chain's filter, noise and timing (2.9
+      mm, 2.05 mm, 0.11 m/s, 8.85 m/s2). Table IV's own figures (mean 1.44 mm, std 0.91
+      mm, 0.036 m/s, 0.53 m/s2) lie below that ideal array's worst phases, so limits of
+      1.5 x the paper's (the position's until December 2026) or at the quantization's
+      average (the acceleration's 6.25 m/s2) failed by the poll phase: Table IV failed
+      in four of ten real-time runs and at two of twenty phases in virtual time.
+      tests/rig/test_sensor_accuracy.py computes the ideal array; docs/scenarios.md,
+      "Table IV", gives what the rig's chain reached.
   - kind: no_false_slip_alarm
     why: the box rides the belt
   - kind: real_time
