@@ -203,8 +203,10 @@ class _SlipChannel:
     # The poll whose sample first exceeded the threshold, waiting for the next poll to
     # confirm it (see ``ControllerCore._slip_step``).
     pending_since_s: float | None = None
-    # the drift when the alarm's hold was last renewed (the drift detector's channels)
+    # the drift when the alarm's hold was last renewed, and the surface speed it was
+    # read at (the drift detector's channels)
     alarm_drift_m: float = 0.0
+    alarm_speed_m_s: float = 0.0
 
     def update(
         self,
@@ -1008,8 +1010,9 @@ class ControllerCore:
                     )
                     channel.alarm_until_s = now + self.config.slip.alarm_hold_s
                     channel.alarm_drift_m = drift_m
+                    channel.alarm_speed_m_s = abs(drive.velocity_m_s)
                 elif not isinstance(channel.detector, DriftSlipDetector) or (
-                    drift_m >= channel.alarm_drift_m + self.config.slip.drift_threshold_m
+                    drift_m >= channel.alarm_drift_m + self._drift_growth_m(channel, drive)
                 ):
                     # Still slipping: the hold is renewed. The drift detector's statistic
                     # is a displacement, which stays when a short slip has ended and the
@@ -1020,6 +1023,7 @@ class ControllerCore:
                     # Example 2's x0 = 145 mm kept do0 on to the end of the run.)
                     channel.alarm_until_s = now + self.config.slip.alarm_hold_s
                     channel.alarm_drift_m = drift_m
+                    channel.alarm_speed_m_s = abs(drive.velocity_m_s)
             if channel.alarm_until_s is not None:
                 if now >= channel.alarm_until_s:
                     events.append({"event": "slip_alarm_cleared", "at_s": now, "sensor": name})
@@ -1028,6 +1032,22 @@ class ControllerCore:
                 else:
                     alarm = True
         return alarm
+
+    def _drift_growth_m(self, channel: _SlipChannel, drive: DriveActuals) -> float:
+        """How much a drift must exceed the one at the last renewal to renew the hold:
+        the threshold, and the speed allowance of each of the two drifts.
+
+        Each drift carries an error in proportion to the surface speed at its poll
+        (the latency compensation's error, and the arrays' scans, which are not taken
+        at one instant: ``slip.drift_per_speed_s``), the allowance the detector's
+        threshold gives one sample.  A difference of two drifts is growth only beyond
+        both.  (Until December 2026 the threshold alone was asked: a drift read while
+        Example 2's platform ran at 1.5 m/s, against later ones read near its turning
+        points, renewed the hold of a slip that had ended, and a real-time run held
+        the alarm 0.51 s past the slip's end.)"""
+        per_speed_s = self.config.slip.drift_per_speed_s
+        speeds_m_s = channel.alarm_speed_m_s + abs(drive.velocity_m_s)
+        return self.config.slip.drift_threshold_m + per_speed_s * speeds_m_s
 
     def _belt_at_measurement_m(self, drive: DriveActuals, latency_s: float) -> float:
         """Belt position when a sensor's reading was taken: ``belt - v * latency`` (m)."""

@@ -45,12 +45,19 @@ def test_one_marker_out_of_range_keeps_the_position_continuous() -> None:
 
 
 def run_platform(
-    *, slip_m: float, frozen_at_s: float | None = None, over_s: list[float] | None = None
+    *,
+    slip_m: float,
+    frozen_at_s: float | None = None,
+    over_s: list[float] | None = None,
+    scan_skew_s: float = 0.0,
+    polls: int = 40,
 ) -> list[bool]:
     """Broiler on LAH1 and two rods on LAH2 on an oscillating platform; the broiler
     slips by ``slip_m`` over 0.1 s from t = 0.6 s.  ``frozen_at_s``: the gateway's image
     freezes then (each poll after reads the image of that instant, LAH1 and LAH2 alike).
-    ``over_s`` collects the polls whose slip sample was beyond the threshold."""
+    ``over_s`` collects the polls whose slip sample was beyond the threshold.
+    ``scan_skew_s``: LAH1 shows the broiler as it was this much before the instant LAH2
+    shows the rods (the arrays scan on their own clocks)."""
     cfg = plant_config()
     cfg = cfg.model_copy(
         update={
@@ -64,13 +71,14 @@ def run_platform(
         # (no public accessor: the unit under test)
         watch_slipping(core._slip["lah1"].detector, over_s)
     alarms = []
-    for k in range(40):
+    for k in range(polls):
         now = k * T
         taken_s = now if frozen_at_s is None else min(now, frozen_at_s)
-        x = platform_x_m(taken_s)
-        slip = slip_m * min(1.0, max(0.0, (taken_s - 0.6) / 0.1))
-        front = 0.35 + x - slip
+        broiler_at_s = taken_s - scan_skew_s
+        slip = slip_m * min(1.0, max(0.0, (broiler_at_s - 0.6) / 0.1))
+        front = 0.35 + platform_x_m(broiler_at_s) - slip
         rear = front - 0.28
+        x = platform_x_m(taken_s)
         rod_down = 0.42 + x
         rod_up = 0.22 + x - 0.006
         cmd = core.step(
@@ -131,3 +139,21 @@ def test_an_image_frozen_since_the_previous_poll_raises_no_alarm_on_the_platform
     lag_m = abs(platform_x_m(freeze_poll * T) - platform_x_m(frozen_at_s))
     assert lag_m > 0.01  # beyond the threshold and the quantization at that speed
     assert not any(run_platform(slip_m=0.0, frozen_at_s=frozen_at_s))
+
+
+def test_a_slip_that_ended_clears_its_alarm_with_the_arrays_scans_apart() -> None:
+    """The broiler slips 14 mm and rides on, displaced; LAH1's scan lags LAH2's by 5 ms,
+    so each drift carries an error of up to 9.5 mm in proportion to the platform's
+    speed at its poll.  Drifts read near the turning points differ from the one read at
+    speed by more than the threshold alone: that is the error, not growth, and the
+    alarm must clear one hold after the slip (with the threshold alone as the growth
+    asked for, it was renewed to the end of the run here; docs/controller.md, "Slip
+    alarm").  At other skews the error can still renew the hold once."""
+    alarms = run_platform(slip_m=0.014, scan_skew_s=-0.005, polls=75)
+    lit_s = [k * T for k, on in enumerate(alarms) if on]
+    assert lit_s, "slip not detected"
+    assert 0.6 <= lit_s[0] <= 0.8
+    hold_s = plant_config().slip.alarm_hold_s
+    # the slip ends at 0.7 s; the last drift of it is read a couple of polls later
+    assert lit_s[-1] <= 0.7 + hold_s + 3 * T
+    assert not alarms[-1]
