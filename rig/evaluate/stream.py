@@ -824,6 +824,9 @@ def _alarms(e: StreamExpect, sf: StreamFacts, facts: RunFacts) -> tuple[Measurem
             name="slips",
             unit=COUNT,
             value=float(len(facts.slip_events)),
+            # a bound on missed slips over a run in which nothing slipped shows nothing:
+            # a controller that never alarms would pass it
+            low=1.0 if e.missed_slips_max is not None else None,
             values=tuple(float(w.slips) for w in sf.windows),
         ),
         Measurement(

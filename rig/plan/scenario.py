@@ -234,7 +234,9 @@ class StreamExpect(_Expect):
     presented, still on C1 at the end, or lost with its reason); in every full minute
     at least ``presented_per_min_min`` presented and the p95 of the cycle-time and
     trigger errors within their limits; at most ``missed_slips_max`` true slips without
-    an alarm and ``false_alarms_per_h_max`` false alarms an hour over the run."""
+    an alarm (given, the run must have a true slip: a bound on missed slips where
+    nothing slipped shows nothing) and ``false_alarms_per_h_max`` false alarms an hour
+    over the run."""
 
     kind: Literal["stream"]
     presented_min: int = Field(ge=1)

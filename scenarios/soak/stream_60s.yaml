@@ -28,14 +28,15 @@ expect:
     presented_per_min_min: 55
     cycle_error_p95_max_s: 0.15
     trigger_error_p95_max_m: 0.005
-    missed_slips_max: 0
     false_alarms_per_h_max: 0
     why: >-
       the line's rate: a bird a cycle, every bird accounted for; 15 % of t_c at p95
       (a minute of 20 reached 122 ms with a few cycles lost to spacings at the
       envelope's edges, bench/soak.py) and the paper's 5 mm trigger goal, minute by
       minute; an alarm no walker explains
-      is a false one
+      is a false one. No bound on missed slips: nothing slips here (law
+      (14) and the drives' ramps stay under mu g, the walkers walk out of sight), and a
+      bound where nothing slipped would show nothing
   - kind: cycle_time
     target_s: 1.0
     max_error_s: 0.25

@@ -199,17 +199,23 @@ def _stream_run(
     presented_at: list[float],
     reuse_early: int | None = None,
     drop_transfer: int | None = None,
+    stream_expect: dict[str, Any] | None = None,
 ) -> Path:
     """A stream run's folder made by hand: bird i (1-based) enters slot (i - 1) % 8 + 1,
     is triggered on E_D 0.2 s before it is presented at ``presented_at[i - 1]`` and leaves
     the end of C2 1.5 s later. ``reuse_early``: that bird's slot takes the bird 8 places
     later before it was presented; ``drop_transfer``: that bird leaves C2's end with no
-    transfer."""
+    transfer. ``stream_expect``: more limits of the stream expectation."""
     plan = handmade.plan(
         duration_s=20.0,
         plant={"stream": {"spacing_m": {"dist": "fixed", "value": 0.7}}},
         expect=[
-            {"kind": "stream", "presented_min": N_BIRDS - 1, "cycle_error_p95_max_s": 0.1},
+            {
+                "kind": "stream",
+                "presented_min": N_BIRDS - 1,
+                "cycle_error_p95_max_s": 0.1,
+                **(stream_expect or {}),
+            },
             {"kind": "cycle_time", "target_s": 1.0, "max_error_s": 0.25},
         ],
     )
@@ -305,6 +311,18 @@ def test_every_bird_of_a_good_stream_is_accounted_for_and_passes(tmp_path: Path)
     assert all(b.trigger_error_m is not None and abs(b.trigger_error_m) < 1e-3 for b in sf.birds)
     assert ev.facts.trigger_errors_m == pytest.approx([0.0] * N_BIRDS, abs=1e-3)
     assert ev.passed, [j.to_json() for j in ev.judgements if not j.passed]
+
+
+def test_a_bound_on_missed_slips_fails_a_run_in_which_nothing_slipped(tmp_path: Path) -> None:
+    # nothing slips in this stream: "at most 0 missed" would pass a controller that never
+    # alarms, so the bound asks for a slip to have happened
+    ev = evaluate(
+        _stream_run(tmp_path, presented_at=_on_cycle(), stream_expect={"missed_slips_max": 0})
+    )
+    judged = _judgement(ev, "stream")
+    assert not judged.passed
+    assert [m.name for m in judged.measurements if not m.passed] == ["slips"]
+    assert next(m for m in judged.measurements if m.name == "slips_missed").value == 0
 
 
 def test_a_bird_whose_slot_was_reused_before_it_was_presented_is_lost(tmp_path: Path) -> None:
