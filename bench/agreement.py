@@ -1,17 +1,28 @@
 """Virtual time against real time: each paper scenario run ``--real-runs`` times in real
-time and once in virtual time; every measured figure (slip latency, trigger error, DC-C
-error, identified m_p and c, cycle times, ...) printed as the virtual value beside the
-real runs' min, median and max, and whether it lies within their spread.
+time and at ``--phases`` poll phases in virtual time; every measured figure (slip
+latency, trigger error, DC-C error, identified m_p and c, cycle times, ...) printed as
+the virtual runs' min, median and max beside the real runs' min, median and max.
 
-    python bench/agreement.py [--real-runs 10] [--out out/bench/agreement] [--only NAME ...]
+    python bench/agreement.py [--real-runs 10] [--phases 10] [--out out/bench/agreement]
+                              [--only NAME ...]
 
-Bounded: ``--real-runs`` (at most 20) real runs and one virtual run per scenario. Real
-runs are made one at a time (each needs a core for the rig and one for the controller).
+Why several phases: a real-time run meets the plant at a phase of the controller's 40 ms
+polls that chance picks; a virtual run meets it at one phase, the same every time
+(docs/virtual-time.md, "One phase per run"). One virtual run is one sample of what
+the phase does, so the virtual side is swept over ``virtual_time.origin_delay_ticks``
+(evenly over the 20 ticks of a poll period) and the two spreads are compared:
+``within`` counts the virtual phases whose figure lies within the real runs' spread;
+``overlap`` says whether the two spreads meet at all.
+
+Bounded: ``--real-runs`` (at most 20) real runs and ``--phases`` (at most 20) virtual
+runs per scenario. Real runs are made one at a time (each needs a core for the rig and
+one for the controller), with nothing else of this bench beside them.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import sys
@@ -24,13 +35,13 @@ from rig.plan.plan import RunPlan, load_plans
 from rig.plan.scenario import TimeMode
 
 PAPER = Path("scenarios/paper")
-MAX_REAL_RUNS = 20
+MAX_RUNS = 20
+TICKS_PER_POLL = 20  # 40 ms poll period / 2 ms plant tick (docs/virtual-time.md)
 SKIP = ("rig_real_time/", "real_time/", "run_complete/")  # host timing: not comparable
 
 
 def figures(out: Path) -> dict[str, float]:
-    """Every numeric measurement of a run, ``kind/name``; with several samples, also
-    each sample as ``kind/name#i`` (latency per slip, error per trigger)."""
+    """Every numeric measurement of a run, ``kind/name``."""
     metrics = json.loads((out / "metrics.json").read_text())
     found: dict[str, float] = {}
     for expectation in metrics["expectations"]:
@@ -42,52 +53,87 @@ def figures(out: Path) -> dict[str, float]:
     return found
 
 
-def compare(plan: RunPlan, *, runs: int, out: Path) -> list[tuple[str, float, list[float]]]:
-    real = []
-    for i in range(runs):
-        outcome = execute(plan.with_time(TimeMode.REAL), out=out / f"real{i}", progress=False)
-        print(f"  real run {i + 1}/{runs}: {'PASS' if outcome.passed else 'FAIL'}", flush=True)
-        real.append(figures(outcome.out))
-    virtual = execute(plan.with_time(TimeMode.VIRTUAL), out=out / "virtual", progress=False)
-    print(f"  virtual run: {'PASS' if virtual.passed else 'FAIL'}", flush=True)
-    v = figures(virtual.out)
-    rows = []
-    for key in sorted(v):
-        samples = [r[key] for r in real if key in r]
-        rows.append((key, v[key], samples))
-    return rows
+def at_phase(plan: RunPlan, ticks: int) -> RunPlan:
+    """The plan in virtual time with plant time 0 ``ticks`` 2 ms ticks later."""
+    scenario = plan.scenario.model_copy(
+        update={
+            "time": TimeMode.VIRTUAL,
+            "virtual_time": plan.scenario.virtual_time.model_copy(
+                update={"origin_delay_ticks": ticks}
+            ),
+        }
+    )
+    return dataclasses.replace(plan, scenario=scenario)
+
+
+def phase_ticks(phases: int) -> list[int]:
+    """``phases`` tick offsets spread evenly over one poll period."""
+    return sorted({round(i * TICKS_PER_POLL / phases) for i in range(phases)})
+
+
+def _runs(label: str, plans: list[RunPlan], out: Path) -> list[dict[str, float]]:
+    found = []
+    for i, plan in enumerate(plans):
+        outcome = execute(plan, out=out / f"{label}{i}", progress=False)
+        verdict = "PASS" if outcome.passed else f"FAIL {outcome.error or ''}".strip()
+        print(f"  {label} run {i + 1}/{len(plans)}: {verdict}", flush=True)
+        found.append(figures(outcome.out))
+    return found
+
+
+def compare(
+    plan: RunPlan, *, real_runs: int, phases: int, out: Path
+) -> list[tuple[str, list[float], list[float]]]:
+    real = _runs("real", [plan.with_time(TimeMode.REAL)] * real_runs, out)
+    virtual = _runs("virtual", [at_phase(plan, k) for k in phase_ticks(phases)], out)
+    keys = sorted({key for run in virtual for key in run})
+    return [
+        (key, [r[key] for r in virtual if key in r], [r[key] for r in real if key in r])
+        for key in keys
+    ]
+
+
+def _spread(samples: list[float]) -> str:
+    return (
+        f"{min(samples):9.4g} {statistics.median(samples):9.4g} {max(samples):9.4g}"
+        if samples
+        else f"{'-':>9s} {'-':>9s} {'-':>9s}"
+    )
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--real-runs", type=int, default=10)
+    parser.add_argument("--phases", type=int, default=10)
     parser.add_argument("--out", type=Path, default=Path("out/bench/agreement"))
     parser.add_argument("--only", nargs="*", default=None)
     args = parser.parse_args()
-    runs = max(1, min(args.real_runs, MAX_REAL_RUNS))
+    real_runs = max(1, min(args.real_runs, MAX_RUNS))
+    phases = max(1, min(args.phases, MAX_RUNS))
     plans = [p for path in sorted(PAPER.glob("*.yaml")) for p in load_plans(path)]
     if args.only:
         plans = [p for p in plans if p.name in set(args.only)]
-    outside = 0
+    apart = 0
     for plan in plans:
         print(f"{plan.name}:", flush=True)
-        rows = compare(plan, runs=runs, out=args.out / plan.name)
+        rows = compare(plan, real_runs=real_runs, phases=phases, out=args.out / plan.name)
         print(
-            f"  {'figure':50s} {'virtual':>10s} {'real min':>10s} {'median':>10s} "
-            f"{'max':>10s}  within"
+            f"  {'figure':46s} {'virtual: min':>12s} {'median':>9s} {'max':>9s}"
+            f"   {'real: min':>9s} {'median':>9s} {'max':>9s}  within  overlap"
         )
-        for key, value, samples in rows:
-            if not samples:
-                print(f"  {key:50s} {value:10.4g} {'(not in the real runs)':>32s}")
+        for key, virtual, real in rows:
+            if not real:
+                print(f"  {key:46s} {_spread(virtual):>31s}   (not in the real runs)")
                 continue
-            lo, hi = min(samples), max(samples)
-            inside = lo <= value <= hi
-            outside += not inside
+            lo, hi = min(real), max(real)
+            within = sum(lo <= v <= hi for v in virtual)
+            overlap = min(virtual) <= hi and max(virtual) >= lo
+            apart += not overlap
             print(
-                f"  {key:50s} {value:10.4g} {lo:10.4g} {statistics.median(samples):10.4g} "
-                f"{hi:10.4g}  {'yes' if inside else 'NO'}"
+                f"  {key:46s} {_spread(virtual):>31s}   {_spread(real)}"
+                f"  {within:2d}/{len(virtual):<3d} {'yes' if overlap else 'NO'}"
             )
-    print(f"{outside} figure(s) outside the real runs' spread")
+    print(f"{apart} figure(s) whose virtual spread does not meet the real runs' spread")
     return 0
 
 
