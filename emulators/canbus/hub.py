@@ -289,10 +289,18 @@ class _Client:
         self.frames_received = 0
         self.frames_written = 0
 
+    @property
+    def gone(self) -> bool:
+        """Closed by the hub, or its connection lost (the peer went away, which the read
+        side has not seen yet).  Nothing more is written to it: asyncio counts each
+        write to a lost connection and logs "socket.send() raised exception." from the
+        fifth on (drive frames kept coming for a controller that had just stopped)."""
+        return self.closed or self.writer.is_closing()
+
     def write(self, payload: bytes, *, frame: bool = True, at_s: float = -math.inf) -> None:
         """Write (or hold, or batch) one payload; ``frame``: it is a CAN frame (counted);
         ``at_s``: the instant it is on the bus (a batched client gets it from then)."""
-        if self.closed:
+        if self.gone:
             return
         if self.joining:
             self.held.append(payload)
@@ -306,7 +314,7 @@ class _Client:
     def flush_batch(self, *, up_to_s: float) -> None:
         """Write the batched payloads on the bus by ``up_to_s``, in order, in one write."""
         batch = self.batch
-        if self.closed:
+        if self.gone:
             batch.clear()
             return
         parts: list[bytes] = []
@@ -321,7 +329,7 @@ class _Client:
 
     def release(self) -> None:
         """Write what is held, unless the client is still joining."""
-        if self.joining or self.closed:
+        if self.joining or self.gone:
             return
         held, self.held = self.held, []
         if held:
@@ -360,6 +368,10 @@ class _LocalWriter:
 
     def get_write_buffer_size(self) -> int:
         return 0
+
+    def is_closing(self) -> bool:
+        """Never lost: the client is closed by its flag."""
+        return False
 
     def abort(self) -> None:
         """Nothing to tear down: the client is closed by its flag."""

@@ -1,13 +1,17 @@
 """The hub's limits: a connection that never completes the socketcand handshake is
 closed after ``handshake_timeout_s``; many protocol errors keep the error list at
-``max_error_records`` (the count of disconnections still counts them all)."""
+``max_error_records`` (the count of disconnections still counts them all); a client
+whose connection is lost is written to no more."""
 
 from __future__ import annotations
 
+import logging
 import socket
+import struct
 import time
 
 import can
+import pytest
 
 from emulators.canbus.hub import HubConfig
 from tests.canbus.conftest import start_hub, stop_hub
@@ -64,5 +68,35 @@ def test_many_protocol_errors_keep_the_list_at_its_bound() -> None:
         assert ["bogus" + e.split("bogus")[1][:2].strip("'") for e in stats.protocol_errors] == [
             f"bogus{k}" for k in range(15, 20)
         ]  # the latest five, in order
+    finally:
+        stop_hub(handle)
+
+
+def test_a_client_whose_connection_is_lost_is_written_to_no_more(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # A controller stops while the drives go on sending: its connection is reset, and
+    # frames for it come before the hub's read side has seen that.  asyncio counts each
+    # write to a lost connection and logs "socket.send() raised exception." from the
+    # fifth on (the line a real-time run printed at its end); the hub writes no more.
+    handle = start_hub()
+    try:
+        gone = RawClient(handle.port)
+        gone.handshake()
+        bus = handle.call(lambda: handle.hub.attach_local(name="drives", on_message=lambda m: None))
+        time.sleep(0.3)  # past join_settle_s: the in-process client's frames go out
+        gone.sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+
+        def reset_then_frames() -> None:
+            gone.sock.close()  # closed with a reset, from the hub's loop: it cannot read it
+            time.sleep(0.05)
+            for _ in range(20):
+                bus.send_data(0x181, b"\x01\x02")
+
+        with caplog.at_level(logging.WARNING, logger="asyncio"):
+            handle.call(reset_then_frames)
+            time.sleep(0.2)
+        assert not [r for r in caplog.records if "socket.send() raised" in r.getMessage()]
+        handle.call(bus.shutdown)
     finally:
         stop_hub(handle)
