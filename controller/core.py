@@ -1043,8 +1043,8 @@ class ControllerCore:
         threshold gives one sample.  A difference of two drifts is growth only beyond
         both.  (Until December 2026 the threshold alone was asked: a drift read while
         Example 2's platform ran at 1.5 m/s, against later ones read near its turning
-        points, renewed the hold of a slip that had ended, and a real-time run held
-        the alarm 0.51 s past the slip's end.)"""
+        points, renewed the hold of a slip that had ended up to 0.5 s after its end,
+        and one real-time run held the alarm past its judge's limit.)"""
         per_speed_s = self.config.slip.drift_per_speed_s
         speeds_m_s = channel.alarm_speed_m_s + abs(drive.velocity_m_s)
         return self.config.slip.drift_threshold_m + per_speed_s * speeds_m_s
