@@ -147,8 +147,8 @@ def test_a_slip_that_ended_clears_its_alarm_with_the_arrays_scans_apart() -> Non
     speed at its poll.  Drifts read near the turning points differ from the one read at
     speed by more than the threshold alone: that is the error, not growth, and the
     alarm must clear one hold after the slip (with the threshold alone as the growth
-    asked for, it was renewed to the end of the run here; docs/controller.md, "Slip
-    alarm").  At other skews the error can still renew the hold once."""
+    asked for, it was renewed to the end of the run here; docs/controller.md, "How it
+    works").  At other skews the error can still renew the hold once."""
     alarms = run_platform(slip_m=0.014, scan_skew_s=-0.005, polls=75)
     lit_s = [k * T for k, on in enumerate(alarms) if on]
     assert lit_s, "slip not detected"
