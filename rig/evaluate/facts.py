@@ -484,12 +484,11 @@ def standing_owed(
     span's start counts, and every change during it."""
     grace_s = check.grace_s
     end_s = data.plan.scenario.duration_s
-    falls = m.falling_edges(safe)
-    lamp_spans = []
-    for rise in m.rising_edges(safe):
-        if rise >= first_s:
-            fall = m.first_at_or_after(falls, rise)
-            lamp_spans.append((rise + grace_s, (end_s if fall is None else fall) - grace_s))
+    lamp_spans = [
+        (on.start_s + grace_s, on.end_s - grace_s)
+        for on in m.on_intervals(safe, end_s=end_s)
+        if on.start_s >= first_s
+    ]
     cause_spans = []
     if safe_at_s is not None:
         owed = [f.safe_owed_until_s(end_s) for f in data.plan.scenario.faults]
@@ -497,11 +496,11 @@ def standing_owed(
             cause_spans.append((safe_at_s + grace_s, max(owed)))
         for node in check.nodes:
             words = [(data.t(t), bool(w & SW_FAULT)) for t, w in data.decoder.statuswords(node)]
-            cleared = m.falling_edges(words)
-            for on in m.rising_edges(words):
-                if on >= first_s:
-                    off = m.first_at_or_after(cleared, on)
-                    cause_spans.append((on + grace_s, end_s if off is None else off))
+            cause_spans += [
+                (on.start_s + grace_s, on.end_s)
+                for on in m.on_intervals(words, end_s=end_s)
+                if on.start_s >= first_s
+            ]
     return check.moving(lamp_spans), check.moving(cause_spans)
 
 

@@ -142,10 +142,11 @@ def test_an_image_frozen_since_the_previous_poll_raises_no_alarm_on_the_platform
 
 
 def test_a_slip_that_ended_clears_its_alarm_with_the_arrays_scans_apart() -> None:
-    """The broiler slips 14 mm and rides on, displaced; LAH1's scan lags LAH2's by 5 ms,
-    so each drift carries an error of up to 9.5 mm in proportion to the platform's
-    speed at its poll.  Drifts read near the turning points differ from the one read at
-    speed by more than the threshold alone: that is the error, not growth, and the
+    """The broiler slips 14 mm and rides on, displaced; LAH1 shows it 5 ms after the
+    instant LAH2 shows the rods, so each drift carries an error in proportion to the
+    platform's speed at its poll (up to 6 mm at its 1.19 m/s).  Drifts read near the
+    turning points differ from the one read at speed by more than the threshold alone:
+    that is the error, not growth, and the
     alarm must clear one hold after the slip (with the threshold alone as the growth
     asked for, it was renewed to the end of the run here; docs/controller.md, "How it
     works").  At other skews the error can still renew the hold once."""

@@ -77,29 +77,29 @@ def stops_c1_only() -> None:
     _patch_step(change)
 
 
-def never_restarts() -> None:
-    """After its first safe state the lamp follows the faults as it should, but the
-    conveyors stay stopped for the rest of the run."""
+def _stopped_after_first_safe_state(*speeds: str) -> None:
+    """From the first safe state on, the conveyors whose commands are ``speeds``
+    (``c1_speed_m_s``, ``c2_speed_m_s``) stay stopped for the rest of the run; the
+    lamp and the rest follow the core."""
     stopped = False
 
     def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
         nonlocal stopped
         stopped = stopped or cmd.safe_state
-        return replace(cmd, c1_speed_m_s=0.0, c2_speed_m_s=0.0) if stopped else cmd
+        return replace(cmd, **dict.fromkeys(speeds, 0.0)) if stopped else cmd
 
     _patch_step(change)
+
+
+def never_restarts() -> None:
+    """After its first safe state the lamp follows the faults as it should, but the
+    conveyors stay stopped for the rest of the run."""
+    _stopped_after_first_safe_state("c1_speed_m_s", "c2_speed_m_s")
 
 
 def restarts_c1_only() -> None:
     """Recovers from its first safe state with C1 only: C2 stays stopped."""
-    stopped = False
-
-    def change(core: ControllerCore, _: PollInputs, cmd: Commands) -> Commands:
-        nonlocal stopped
-        stopped = stopped or cmd.safe_state
-        return replace(cmd, c2_speed_m_s=0.0) if stopped else cmd
-
-    _patch_step(change)
+    _stopped_after_first_safe_state("c2_speed_m_s")
 
 
 def late_trigger() -> None:

@@ -745,7 +745,7 @@ RPDO_C1 = frozenset({0x201})
 def test_which_faults_can_keep_the_controllers_frames_from_a_drive(
     fields: dict[str, Any], held_s: float | None
 ) -> None:
-    """rig.evaluate.facts.moving_in_safe_state owes no stop over frames a fault holds."""
+    """rig.evaluate.facts.standing_owed owes no stop over frames a fault holds."""
     fault = FAULT_ADAPTER.validate_python({"at_s": 1.0, **fields})
     assert fault.holds_frames_s(RPDO_C1) == held_s
 

@@ -392,7 +392,7 @@ def test_fault_reaction_within_the_limit(
 
 def test_a_safe_state_lamp_over_a_moving_line_fails_in_time_or_not() -> None:
     """The lamp in time, but a conveyor left or commanded moving while it was on
-    (rig.evaluate.facts.moving_in_safe_state): no safe state."""
+    (rig.evaluate.facts.standing_owed): no safe state."""
     e = SafeState(kind="safe_state", within_s=0.25)
     stopped = judge(e, facts(faults=faults(safe_state_at_s=2.125)))
     assert stopped.passed
